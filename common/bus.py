@@ -1,0 +1,627 @@
+"""The bus: Zenoh sessions from configuration, typed endpoints, and the ``Service`` lifecycle."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import queue
+import signal
+import sys
+import threading
+import time
+import traceback
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any, ClassVar, Self
+
+import zenoh
+
+import schemas
+from common import codec
+from common.codec import Message, MessageError
+from common.keys import DEFAULT_ROBOT, Keys
+from common.system import DeclarationError, Endpoint, Participant, deploy_path, load_system
+
+__all__ = [
+    "DEFAULT_QUEUE_SIZE",
+    "Asker",
+    "Node",
+    "Publisher",
+    "QueryFailed",
+    "ReplyError",
+    "Responder",
+    "Service",
+    "add_zenoh_arguments",
+    "configure_logging",
+    "open_session",
+    "service_main",
+    "zenoh_config",
+]
+
+DEFAULT_QUEUE_SIZE = 10_000
+"""Work items a service holds before it reports itself overloaded."""
+
+_IDLE_WAIT_S = 0.05
+"""Longest wait of the worker loop, so that a stop request is seen promptly."""
+
+log = logging.getLogger("tbsnav.bus")
+
+
+# --- configuration -------------------------------------------------------------------------
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add Zenoh's usual flags (as zenoh's own examples and tools) and ``--robot``.
+
+    ``-c/--config FILE`` (default: ``$ZENOH_CONFIG``, else ``deploy/local.json5``),
+    ``-m/--mode``, ``-e/--connect``, ``-l/--listen``, ``--cfg KEY:JSON5``,
+    ``--no-multicast-scouting``, ``--robot ID`` and ``--log-level``.
+    """
+    group = parser.add_argument_group("zenoh")
+    group.add_argument(
+        "-c",
+        "--config",
+        metavar="FILE",
+        help="Zenoh json5 configuration (default: $ZENOH_CONFIG, else deploy/local.json5)",
+    )
+    group.add_argument("-m", "--mode", choices=["peer", "client", "router"], help="Zenoh session mode")
+    group.add_argument("-e", "--connect", metavar="ENDPOINT", action="append", help="endpoint to connect to")
+    group.add_argument("-l", "--listen", metavar="ENDPOINT", action="append", help="endpoint to listen on")
+    group.add_argument(
+        "--cfg",
+        metavar="KEY:JSON5",
+        action="append",
+        help="set one configuration value, e.g. --cfg 'scouting/multicast/enabled:false'",
+    )
+    group.add_argument("--no-multicast-scouting", action="store_true", help="disable multicast scouting")
+    group.add_argument(
+        "--robot",
+        default=DEFAULT_ROBOT,
+        help=f"robot id in key expressions (default: {DEFAULT_ROBOT})",
+    )
+    group.add_argument(
+        "--log-level",
+        default=os.environ.get("TBSNAV_LOG", "info"),
+        choices=["debug", "info", "warning", "error"],
+        help="log level of tbsnav's own messages (default: $TBSNAV_LOG or info)",
+    )
+
+
+def _config_file(args: argparse.Namespace) -> Path | None:
+    if getattr(args, "config", None):
+        return Path(args.config)
+    if os.environ.get("ZENOH_CONFIG"):
+        return Path(os.environ["ZENOH_CONFIG"])
+    local = deploy_path("local.json5")
+    return local if local.is_file() else None
+
+
+def zenoh_config(args: argparse.Namespace) -> zenoh.Config:
+    """Build the session configuration from the flags of :func:`add_zenoh_arguments`.
+
+    The file comes first (``-c``, else ``ZENOH_CONFIG``, else ``deploy/local.json5``),
+    then ``-m``, ``-e``, ``-l``, ``--no-multicast-scouting`` and each ``--cfg`` in order.
+    Raises ``ValueError`` with the offending flag for a bad value.
+    """
+    path = _config_file(args)
+    try:
+        conf = zenoh.Config.from_file(str(path)) if path else zenoh.Config()
+    except zenoh.ZError as error:
+        raise ValueError(f"cannot read Zenoh configuration {path}: {error}") from None
+    settings: list[tuple[str, str, str]] = []
+    if getattr(args, "mode", None):
+        settings.append(("-m", "mode", json.dumps(args.mode)))
+    if getattr(args, "connect", None):
+        settings.append(("-e", "connect/endpoints", json.dumps(args.connect)))
+    if getattr(args, "listen", None):
+        settings.append(("-l", "listen/endpoints", json.dumps(args.listen)))
+    if getattr(args, "no_multicast_scouting", False):
+        settings.append(("--no-multicast-scouting", "scouting/multicast/enabled", "false"))
+    for item in getattr(args, "cfg", None) or []:
+        key, sep, value = item.partition(":")
+        if not sep or not key:
+            raise ValueError(f"--cfg {item!r}: expected KEY:JSON5, e.g. 'mode:\"client\"'")
+        settings.append(("--cfg", key, value))
+    for flag, key, value in settings:
+        try:
+            conf.insert_json5(key, value)
+        except zenoh.ZError as error:
+            raise ValueError(f"{flag}: cannot set {key} to {value}: {error}") from None
+    return conf
+
+
+def open_session(conf: zenoh.Config) -> zenoh.Session:
+    """Open a Zenoh session; raises ``ConnectionError`` with a hint when the router is unreachable."""
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as error:
+        raise ConnectionError(
+            f"cannot open a Zenoh session ({error}); is a router running? Start one with `tbsnav router`."
+        ) from None
+
+
+def configure_logging(level: str = "info") -> None:
+    """Log tbsnav's messages to stderr at ``level``; Zenoh's own log follows ``RUST_LOG`` (default: error)."""
+    logging.basicConfig(
+        level=getattr(logging, level.upper()),
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+        stream=sys.stderr,
+    )
+    zenoh.init_log_from_env_or("error")
+
+
+# --- typed endpoints ------------------------------------------------------------------------
+
+
+class QueryFailed(RuntimeError):
+    """A query without a usable answer: ``reason`` is ``no_reply``, ``error`` or ``malformed``."""
+
+    def __init__(self, key: str, reason: str, message: str) -> None:
+        self.key = key
+        self.reason = reason
+        super().__init__(f"{key}: {message}")
+
+
+class ReplyError(Exception):
+    """Raised by an answer handler to refuse a request; sent back as a ServiceError reply.
+
+    ``reason`` is one of the ServiceError reasons (``no_world``, ``no_path``, ...).
+    """
+
+    def __init__(self, reason: str, message: str, command_id: str | None = None) -> None:
+        self.reason = reason
+        self.message = message
+        self.command_id = command_id
+        super().__init__(message)
+
+
+class Publisher:
+    """Publishes one schema on one key, each message validated before it leaves."""
+
+    def __init__(self, session: zenoh.Session, key: str, schema: str, source: str) -> None:
+        self.key = key
+        self.schema = schema
+        self.source = source
+        self._publisher = session.declare_publisher(key)
+
+    def put(self, fields: Mapping[str, Any]) -> bytes:
+        """Encode and publish a message; returns the payload sent."""
+        payload = codec.encode(self.schema, fields, source=self.source)
+        self._publisher.put(payload)
+        return payload
+
+    def put_encoded(self, payload: bytes) -> None:
+        """Publish a payload already encoded (and validated) by :func:`common.codec.encode`."""
+        self._publisher.put(payload)
+
+    def undeclare(self) -> None:
+        """Stop publishing."""
+        self._publisher.undeclare()
+
+
+class Asker:
+    """Sends queries on one key and returns the one decoded reply."""
+
+    def __init__(
+        self, session: zenoh.Session, key: str, request: str | None, reply: str, source: str
+    ) -> None:
+        self.key = key
+        self.request = request
+        self.reply = reply
+        self.source = source
+        self._session = session
+
+    def ask(self, fields: Mapping[str, Any] | None = None, *, timeout: float = 2.0) -> Message:
+        """Send a query (with a request message when the endpoint has one) and wait for the reply.
+
+        Raises :class:`QueryFailed` when nobody answers within ``timeout``
+        seconds, when the answer is an error, or when it does not decode.
+        """
+        payload = None
+        if self.request is not None:
+            payload = codec.encode(self.request, fields or {}, source=self.source)
+        replies = self._session.get(self.key, payload=payload, timeout=timeout)
+        for reply in replies:
+            if reply.ok is not None:
+                try:
+                    return codec.decode(reply.ok.payload.to_bytes(), self.reply)
+                except MessageError as error:
+                    raise QueryFailed(self.key, "malformed", f"reply does not decode: {error}") from None
+            raise QueryFailed(self.key, "error", _error_text(reply.err.payload.to_bytes()))
+        raise QueryFailed(self.key, "no_reply", f"no answer within {timeout:g} s")
+
+
+def _error_text(payload: bytes) -> str:
+    try:
+        message = codec.decode(payload, schemas.SERVICE_ERROR)
+    except MessageError:
+        return payload[:200].decode("utf-8", "replace")
+    return f"{message['service']}: {message['reason']}: {message['message']}"
+
+
+class Responder:
+    """The reply side of one query; an answer handler may keep it and reply later (once)."""
+
+    def __init__(self, query: zenoh.Query, reply_schema: str, node: Node) -> None:
+        self._query = query
+        self._schema = reply_schema
+        self._node = node
+        self._done = False
+
+    @property
+    def done(self) -> bool:
+        """Whether a reply has been sent."""
+        return self._done
+
+    def reply(self, fields: Mapping[str, Any]) -> None:
+        """Send the reply message; later calls are ignored."""
+        if self._done:
+            return
+        self._done = True
+        self._query.reply(self._query.key_expr, codec.encode(self._schema, fields, source=self._node.name))
+        self._query.drop()
+
+    def fail(self, reason: str, message: str, command_id: str | None = None) -> None:
+        """Send an error reply carrying a ServiceError; later calls are ignored."""
+        if self._done:
+            return
+        self._done = True
+        payload = self._node.error_payload(reason, message, str(self._query.key_expr), command_id)
+        self._query.reply_err(payload)
+        self._query.drop()
+
+
+class Node:
+    """A participant of the system (service or client) with endpoints checked against deploy/system.toml."""
+
+    name: ClassVar[str] = "node"
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        name: str | None = None,
+        *,
+        declaration: Participant | None = None,
+    ) -> None:
+        if name is not None:
+            self.name = name
+        self.session = session
+        self.keys = keys
+        self.declaration: Participant = declaration or load_system().service(self.name)
+        self.log = logging.getLogger(f"tbsnav.{self.name}")
+        self.stats: Counter[str] = Counter()
+        self._publishers: list[Publisher] = []
+
+    def _endpoint(self, kind: str, key_name: str) -> tuple[Endpoint, str]:
+        endpoint = self.declaration.find(kind, key_name)
+        return endpoint, self.keys.by_name(key_name)
+
+    def publisher(self, key_name: str) -> Publisher:
+        """A publisher on a declared key (a ``Keys`` member name such as ``"world"``)."""
+        endpoint, key = self._endpoint("publishes", key_name)
+        if endpoint.schema is None:
+            raise DeclarationError(f"{self.name}: publishes {key_name} without a schema")
+        publisher = Publisher(self.session, key, endpoint.schema, self.name)
+        self._publishers.append(publisher)
+        return publisher
+
+    def asker(self, key_name: str) -> Asker:
+        """A query sender on a declared key."""
+        endpoint, key = self._endpoint("asks", key_name)
+        if endpoint.reply is None:
+            raise DeclarationError(f"{self.name}: asks {key_name} without a reply schema")
+        return Asker(self.session, key, endpoint.request, endpoint.reply, self.name)
+
+    def error_payload(
+        self, reason: str, message: str, key: str | None, command_id: str | None = None
+    ) -> bytes:
+        """A ServiceError message from this node, counted."""
+        self.stats["errors"] += 1
+        return codec.encode(
+            schemas.SERVICE_ERROR,
+            {
+                "service": self.name,
+                "reason": reason,
+                "message": message[:10000],
+                "key": key,
+                "command_id": command_id,
+                "count": self.stats["errors"],
+            },
+            source=self.name,
+        )
+
+    def close(self) -> None:
+        """Undeclare this node's publishers."""
+        for publisher in self._publishers:
+            publisher.undeclare()
+        self._publishers.clear()
+
+
+# --- services --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Work:
+    run: Callable[[], None]
+    what: str
+
+
+@dataclass
+class _Timer:
+    period_s: float
+    action: Callable[[], None]
+    due: float
+
+
+class Service(Node):
+    """A long-running process on the bus, with the lifecycle of DESIGN.md.
+
+    Subclasses set ``name``, declare their endpoints in :meth:`declare` with
+    :meth:`publisher`, :meth:`subscribe`, :meth:`answer`, :meth:`asker` and
+    :meth:`every`, and may override :meth:`on_start` and :meth:`on_stop`.
+
+    Zenoh callbacks only decode, validate and enqueue; one worker thread (the
+    one that calls :meth:`serve`) runs every handler in arrival order, so
+    handlers need no locks. Malformed input is logged, counted, reported on the
+    service's error key (and, for a query, answered with an error) and the
+    service serves on. Start: declare everything, then the liveliness token,
+    so that alive means ready. Stop: the token first, then the inputs, then
+    the queue is drained, then :meth:`on_stop`, then the publishers.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        *,
+        queue_size: int = DEFAULT_QUEUE_SIZE,
+        declaration: Participant | None = None,
+    ) -> None:
+        super().__init__(session, keys, declaration=declaration)
+        self._inbox: queue.Queue[_Work] = queue.Queue(maxsize=queue_size)
+        self._inputs: list[Any] = []
+        self._timers: list[_Timer] = []
+        self._token: Any = None
+        self._error_publisher = Publisher(session, keys.error(self.name), schemas.SERVICE_ERROR, self.name)
+
+    # -- entry point hooks (argparse stays in service_main) --
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        """Add the service's own command-line flags; none by default."""
+
+    @classmethod
+    def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:
+        """Build the service from parsed flags; override when :meth:`add_arguments` adds any."""
+        return cls(session, keys)
+
+    # -- declaration helpers --
+    def declare(self) -> None:
+        """Declare publishers, subscribers, queryables and timers. Override."""
+
+    def on_start(self) -> None:
+        """Run once the token is up (e.g. fetch the latest world). Override."""
+
+    def on_stop(self) -> None:
+        """Run after the queue is drained, before publishers go. Override."""
+
+    def subscribe(self, key_name: str, handler: Callable[[Message], None]) -> None:
+        """Subscribe a declared key: each valid message is handed to ``handler`` on the worker."""
+        endpoint, key = self._endpoint("subscribes", key_name)
+        schema = endpoint.schema
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            received = str(sample.key_expr)
+            try:
+                message = codec.decode(sample.payload.to_bytes(), schema)
+            except MessageError as error:
+                self._enqueue(_Work(partial(self._malformed, received, error), "malformed"), received)
+                return
+            self._enqueue(_Work(partial(handler, message), f"{key_name} message"), received)
+
+        self._inputs.append(self.session.declare_subscriber(key, on_sample))
+
+    def answer(
+        self,
+        key_name: str,
+        handler: Callable[[Message | None, Responder], Mapping[str, Any] | None],
+        *,
+        envelope: bool = True,
+        on_malformed: Callable[[MessageError], Mapping[str, Any]] | None = None,
+    ) -> None:
+        """Answer queries on a declared key.
+
+        ``handler(request, responder)`` runs on the worker with the decoded
+        request (``None`` for a bare query) and returns the reply's fields, or
+        ``None`` after keeping ``responder`` to reply later. Raising
+        :class:`ReplyError` answers with that error. A malformed request gets
+        ``on_malformed(error)`` as a normal reply when given, else an error reply.
+        ``envelope=False`` accepts requests without the envelope fields (C4's gateway).
+        """
+        endpoint, key = self._endpoint("answers", key_name)
+        reply_schema = endpoint.reply
+        if reply_schema is None:
+            raise DeclarationError(f"{self.name}: answers {key_name} without a reply schema")
+        request_schema = endpoint.request
+
+        def on_query(query: zenoh.Query) -> None:
+            responder = Responder(query, reply_schema, self)
+            received = str(query.key_expr)
+            request: Message | None = None
+            if request_schema is not None:
+                payload = query.payload.to_bytes() if query.payload is not None else b""
+                try:
+                    request = codec.decode(payload, request_schema, envelope=envelope)
+                except MessageError as error:
+                    work = _Work(
+                        partial(self._malformed_query, received, error, responder, on_malformed),
+                        "malformed query",
+                    )
+                    self._enqueue(work, received, responder)
+                    return
+            work = _Work(partial(self._answer, handler, request, responder, received), f"{key_name} query")
+            self._enqueue(work, received, responder)
+
+        self._inputs.append(self.session.declare_queryable(key, on_query))
+
+    def every(self, period_s: float, action: Callable[[], None]) -> None:
+        """Run ``action`` on the worker every ``period_s`` seconds."""
+        self._timers.append(_Timer(period_s, action, time.monotonic() + period_s))
+
+    def report(
+        self, reason: str, message: str, *, key: str | None = None, command_id: str | None = None
+    ) -> None:
+        """Publish a ServiceError on this service's error key (and log it)."""
+        self.log.warning("%s: %s%s", reason, message, f" (command {command_id})" if command_id else "")
+        self._error_publisher.put_encoded(self.error_payload(reason, message, key, command_id))
+
+    # -- internals --
+    def _enqueue(self, work: _Work, received: str, responder: Responder | None = None) -> None:
+        try:
+            self._inbox.put_nowait(work)
+        except queue.Full:
+            # Called on Zenoh's thread: say so at once rather than stall delivery.
+            self.stats["overloaded"] += 1
+            text = f"queue of {self._inbox.maxsize} items full; dropped {work.what} from {received}"
+            if responder is not None:
+                responder.fail("overloaded", text)
+            self.report("overloaded", text, key=received)
+
+    def _malformed(self, key: str, error: MessageError) -> None:
+        self.stats["malformed"] += 1
+        self.report("malformed", str(error), key=key)
+
+    def _malformed_query(
+        self,
+        key: str,
+        error: MessageError,
+        responder: Responder,
+        on_malformed: Callable[[MessageError], Mapping[str, Any]] | None,
+    ) -> None:
+        self._malformed(key, error)
+        if on_malformed is not None:
+            responder.reply(on_malformed(error))
+        else:
+            responder.fail("malformed", str(error))
+
+    def _answer(
+        self,
+        handler: Callable[[Message | None, Responder], Mapping[str, Any] | None],
+        request: Message | None,
+        responder: Responder,
+        key: str,
+    ) -> None:
+        try:
+            fields = handler(request, responder)
+        except ReplyError as error:
+            self.report(error.reason, error.message, key=key, command_id=error.command_id)
+            responder.fail(error.reason, error.message, error.command_id)
+            return
+        if fields is not None:
+            responder.reply(fields)
+
+    def _run(self, work: _Work) -> None:
+        try:
+            work.run()
+            self.stats["handled"] += 1
+        except Exception as error:  # a handler's bug must not end the service
+            self.stats["failed"] += 1
+            self.log.error("%s failed:\n%s", work.what, traceback.format_exc())
+            self.report("internal", f"{work.what} failed: {type(error).__name__}: {error}")
+
+    def _run_due_timers(self) -> float:
+        now = time.monotonic()
+        for timer in self._timers:
+            if timer.due <= now:
+                self._run(_Work(timer.action, "timer"))
+                timer.due = max(timer.due + timer.period_s, now)
+        upcoming = min((t.due for t in self._timers), default=now + _IDLE_WAIT_S)
+        return max(0.0, min(upcoming - time.monotonic(), _IDLE_WAIT_S))
+
+    # -- lifecycle --
+    def start(self) -> None:
+        """Declare everything, run :meth:`on_start`, then declare the liveliness token."""
+        self.declare()
+        self.on_start()
+        self._token = self.session.liveliness().declare_token(self.keys.alive(self.name))
+        self.log.info("alive as %s", self.keys.alive(self.name))
+
+    def serve(self, stop: threading.Event) -> None:
+        """Run handlers and timers on this thread until ``stop`` is set."""
+        while not stop.is_set():
+            wait = self._run_due_timers()
+            try:
+                work = self._inbox.get(timeout=wait)
+            except queue.Empty:
+                continue
+            self._run(work)
+
+    def stop(self) -> None:
+        """Token first, then inputs, then drain the queue, then :meth:`on_stop`, then publishers."""
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+        for endpoint in reversed(self._inputs):
+            endpoint.undeclare()
+        self._inputs.clear()
+        drained = 0
+        while True:
+            try:
+                work = self._inbox.get_nowait()
+            except queue.Empty:
+                break
+            self._run(work)
+            drained += 1
+        self.on_stop()
+        self.close()
+        self._error_publisher.undeclare()
+        self.log.info("stopped after draining %d queued items (%s)", drained, dict(self.stats))
+
+
+def service_main(cls: type[Service], argv: Sequence[str] | None = None) -> int:
+    """The typed ``main()`` of every service: flags, session, start, serve until a signal, stop.
+
+    SIGINT and SIGTERM end the service with exit status 0 after draining; a
+    Zenoh configuration or connection problem exits 1, and a bad service
+    setting (``from_arguments`` raising ``ValueError``, e.g. a bad scene file)
+    exits 2, each with one line on stderr.
+    """
+    parser = argparse.ArgumentParser(
+        prog=f"tbsnav {cls.name}", description=(cls.__doc__ or "").split("\n")[0]
+    )
+    add_zenoh_arguments(parser)
+    cls.add_arguments(parser)
+    args = parser.parse_args(argv)
+    configure_logging(args.log_level)
+    try:
+        keys = Keys(args.robot)
+        conf = zenoh_config(args)
+        session = open_session(conf)
+    except (ValueError, ConnectionError) as error:
+        print(f"tbsnav {cls.name}: {error}", file=sys.stderr)
+        return 1
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with session:
+            try:
+                service = cls.from_arguments(session, keys, args)
+            except ValueError as error:
+                print(f"tbsnav {cls.name}: {error}", file=sys.stderr)
+                return 2
+            service.start()
+            try:
+                service.serve(stop)
+            finally:
+                service.stop()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0

@@ -1,0 +1,145 @@
+"""Every key expression of the bus (DESIGN.md C4), built from the robot id in one place."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+__all__ = ["DEFAULT_ROBOT", "ROOT", "Keys", "validate_robot_id"]
+
+ROOT = "tbsnav"
+"""First chunk of every key expression of the system."""
+
+DEFAULT_ROBOT = "robot1"
+"""Robot id used when none is configured."""
+
+_ROBOT_ID = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-]{0,63}$")
+
+
+def validate_robot_id(robot: str) -> str:
+    """Return ``robot`` if it is a usable key chunk, else raise ``ValueError`` saying why.
+
+    A robot id is one chunk of letters, digits, ``_`` and ``-``; it may not start
+    with ``@`` (Zenoh's ``**`` never matches such a chunk) or contain ``/*$?#``.
+    """
+    if not _ROBOT_ID.match(robot):
+        raise ValueError(
+            f"robot id {robot!r} must be 1-64 letters, digits, '_' or '-', not starting with '-'"
+        )
+    return robot
+
+
+@dataclass(frozen=True)
+class Keys:
+    """The key expressions of one robot's system, ``tbsnav/<robot>/…``.
+
+    Topics carry one message type each and are named after it; query keys are
+    named after the service that answers them::
+
+        >>> Keys("robot1").world
+        'tbsnav/robot1/world'
+        >>> Keys("robot1").alive("planning")
+        'tbsnav/robot1/alive/planning'
+    """
+
+    robot: str = DEFAULT_ROBOT
+
+    def __post_init__(self) -> None:
+        validate_robot_id(self.robot)
+
+    @property
+    def prefix(self) -> str:
+        """``tbsnav/<robot>``: the root of this robot's keys."""
+        return f"{ROOT}/{self.robot}"
+
+    @property
+    def everything(self) -> str:
+        """``tbsnav/<robot>/**``: every key of this robot, as a recorder subscribes."""
+        return f"{self.prefix}/**"
+
+    # Topics (publish/subscribe); perception also answers a query on world and pose.
+    @property
+    def world(self) -> str:
+        """WorldModel: perception's latest world (also answered as a query)."""
+        return f"{self.prefix}/world"
+
+    @property
+    def pose(self) -> str:
+        """RobotPose: the robot's latest pose (also answered as a query)."""
+        return f"{self.prefix}/pose"
+
+    @property
+    def pose_set(self) -> str:
+        """RobotPose: a request to place the robot at a pose (simulation)."""
+        return f"{self.prefix}/pose/set"
+
+    @property
+    def drive(self) -> str:
+        """DriveRequest: a request to move the robot along waypoints (simulation)."""
+        return f"{self.prefix}/drive"
+
+    @property
+    def command(self) -> str:
+        """Command: a parsed TBS command with its id, from the gateway."""
+        return f"{self.prefix}/command"
+
+    @property
+    def grounding(self) -> str:
+        """Grounding: the grounded goal and path landmark of a command."""
+        return f"{self.prefix}/grounding"
+
+    @property
+    def plan(self) -> str:
+        """Plan: the planned path of a command."""
+        return f"{self.prefix}/plan"
+
+    # Queries.
+    @property
+    def gateway_command(self) -> str:
+        """Query: TBS text in, CommandReply out (C4)."""
+        return f"{self.prefix}/gateway/command"
+
+    @property
+    def path_cost(self) -> str:
+        """Query: PathCostRequest in, PathCostReply out (planning)."""
+        return f"{self.prefix}/planning/path_cost"
+
+    @property
+    def costmap(self) -> str:
+        """Query: CostMapRequest in, CostMap out (planning, for pictures)."""
+        return f"{self.prefix}/planning/costmap"
+
+    # Per-service keys.
+    def alive(self, service: str) -> str:
+        """Liveliness token of a service."""
+        return f"{self.prefix}/alive/{validate_robot_id(service)}"
+
+    @property
+    def alive_all(self) -> str:
+        """Every liveliness token of this robot."""
+        return f"{self.prefix}/alive/*"
+
+    def error(self, service: str) -> str:
+        """ServiceError: a service's report of input it could not use."""
+        return f"{self.prefix}/error/{validate_robot_id(service)}"
+
+    @property
+    def error_all(self) -> str:
+        """Every service's error key."""
+        return f"{self.prefix}/error/*"
+
+    def service_from_alive(self, key: str) -> str:
+        """The service name of a liveliness key; raises ``ValueError`` for another key."""
+        head = f"{self.prefix}/alive/"
+        if not key.startswith(head) or "/" in key[len(head) :]:
+            raise ValueError(f"not a liveliness key of {self.prefix}: {key!r}")
+        return key[len(head) :]
+
+    def by_name(self, name: str) -> str:
+        """The key of a topic or query by its name in ``deploy/system.toml`` (e.g. ``"world"``)."""
+        if name.startswith("_") or name in {"robot", "prefix", "by_name"}:
+            raise KeyError(name)
+        value = getattr(self, name, None)
+        if not isinstance(value, str):
+            raise KeyError(f"no key named {name!r}")
+        return value

@@ -1,0 +1,160 @@
+"""The system declaration of ``deploy/system.toml``: who publishes, subscribes, answers and asks what."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "DEPLOY_DIR",
+    "DeclarationError",
+    "Endpoint",
+    "Participant",
+    "System",
+    "deploy_path",
+    "load_system",
+]
+
+DEPLOY_DIR = Path(__file__).resolve().parents[1] / "deploy"
+"""The ``deploy/`` folder of this checkout: Zenoh configurations and the system declaration."""
+
+
+class DeclarationError(ValueError):
+    """A system declaration that is inconsistent or refers to something unknown."""
+
+
+def deploy_path(name: str) -> Path:
+    """The path of a file in ``deploy/`` (e.g. ``"local.json5"``)."""
+    return DEPLOY_DIR / name
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """One line of a declaration: a key name (a ``Keys`` member) and the schemas that travel on it.
+
+    For ``publishes`` and ``subscribes`` only ``schema`` is set; for ``answers``
+    and ``asks``, ``request`` (``None`` for a bare query) and ``reply``.
+    """
+
+    key: str
+    schema: str | None = None
+    request: str | None = None
+    reply: str | None = None
+
+
+@dataclass(frozen=True)
+class Participant:
+    """A service or client of the system and its declared endpoints."""
+
+    name: str
+    module: str | None
+    publishes: tuple[Endpoint, ...] = ()
+    subscribes: tuple[Endpoint, ...] = ()
+    answers: tuple[Endpoint, ...] = ()
+    asks: tuple[Endpoint, ...] = ()
+    is_service: bool = True
+
+    def find(self, kind: str, key: str) -> Endpoint:
+        """The declared endpoint of ``kind`` (publishes, subscribes, answers, asks) on ``key``.
+
+        Raises :class:`DeclarationError` naming the participant when it is not declared.
+        """
+        for endpoint in getattr(self, kind):
+            if endpoint.key == key:
+                return endpoint
+        raise DeclarationError(
+            f"{self.name} does not declare {kind} {key!r} in deploy/system.toml; declare it there first"
+        )
+
+
+@dataclass(frozen=True)
+class System:
+    """The whole declaration: services in start order, then clients."""
+
+    start_order: tuple[str, ...]
+    participants: dict[str, Participant] = field(default_factory=dict)
+
+    @property
+    def services(self) -> list[Participant]:
+        """The services, in start order."""
+        return [self.participants[name] for name in self.start_order]
+
+    def service(self, name: str) -> Participant:
+        """A participant by name; raises :class:`DeclarationError` if it is not declared."""
+        try:
+            return self.participants[name]
+        except KeyError:
+            raise DeclarationError(f"no service or client {name!r} in deploy/system.toml") from None
+
+    def dangling(self) -> list[str]:
+        """Every subscription without a publisher and every query without an answerer, in words."""
+        published = {(e.key, e.schema) for p in self.participants.values() for e in p.publishes}
+        answered = {(e.key, e.request, e.reply) for p in self.participants.values() for e in p.answers}
+        problems = []
+        for participant in self.participants.values():
+            for e in participant.subscribes:
+                # "error_all" gathers every service's error key, which the Service base publishes.
+                if e.key == "error_all":
+                    continue
+                if (e.key, e.schema) not in published:
+                    problems.append(
+                        f"{participant.name} subscribes {e.key} ({e.schema}) but nobody publishes it"
+                    )
+            for e in participant.asks:
+                if (e.key, e.request, e.reply) not in answered:
+                    problems.append(
+                        f"{participant.name} asks {e.key} ({e.request} -> {e.reply}) but nobody answers it"
+                    )
+        return problems
+
+
+def _endpoints(raw: Any, where: str) -> tuple[Endpoint, ...]:
+    if not isinstance(raw, list):
+        raise DeclarationError(f"{where}: expected a list of tables")
+    out = []
+    for i, item in enumerate(raw):
+        if not isinstance(item, dict) or "key" not in item:
+            raise DeclarationError(f"{where}[{i}]: expected a table with a key")
+        unknown = set(item) - {"key", "schema", "request", "reply"}
+        if unknown:
+            raise DeclarationError(f"{where}[{i}]: unknown field {sorted(unknown)[0]!r}")
+        out.append(Endpoint(item["key"], item.get("schema"), item.get("request"), item.get("reply")))
+    return tuple(out)
+
+
+def _participant(name: str, raw: dict[str, Any], is_service: bool) -> Participant:
+    where = f"{'services' if is_service else 'clients'}.{name}"
+    return Participant(
+        name=name,
+        module=raw.get("module"),
+        publishes=_endpoints(raw.get("publishes", []), f"{where}.publishes"),
+        subscribes=_endpoints(raw.get("subscribes", []), f"{where}.subscribes"),
+        answers=_endpoints(raw.get("answers", []), f"{where}.answers"),
+        asks=_endpoints(raw.get("asks", []), f"{where}.asks"),
+        is_service=is_service,
+    )
+
+
+def parse_system(data: dict[str, Any]) -> System:
+    """Build a :class:`System` from the decoded TOML document; raises :class:`DeclarationError`."""
+    services = data.get("services", {})
+    clients = data.get("clients", {})
+    participants = {name: _participant(name, raw, True) for name, raw in services.items()}
+    participants.update({name: _participant(name, raw, False) for name, raw in clients.items()})
+    order = tuple(data.get("start_order", []))
+    if sorted(order) != sorted(services):
+        raise DeclarationError(
+            f"start_order {list(order)} must list every service exactly once: {sorted(services)}"
+        )
+    return System(order, participants)
+
+
+@cache
+def load_system(path: Path | None = None) -> System:
+    """Read ``deploy/system.toml`` (or ``path``) once and return the declaration."""
+    file = path or deploy_path("system.toml")
+    with open(file, "rb") as handle:
+        return parse_system(tomllib.load(handle))

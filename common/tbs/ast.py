@@ -1,0 +1,323 @@
+"""The TBS abstract syntax tree: plain frozen dataclasses, their C3 JSON form and canonical text."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any, Literal, TypeAlias
+
+from common.labels import canonical_label
+
+__all__ = [
+    "ACTIONS",
+    "GOAL_RELATIONS",
+    "RELATIONS",
+    "SIMPLE_MODES",
+    "And",
+    "AstError",
+    "Command",
+    "Constraint",
+    "Goal",
+    "Leaf",
+    "Not",
+    "Or",
+    "PathConstraint",
+    "command_from_json",
+    "command_to_json",
+    "constraint_from_json",
+    "constraint_to_json",
+    "leaves",
+    "to_text",
+]
+
+Action: TypeAlias = Literal["navigate", "search", "observe"]
+SimpleMode: TypeAlias = Literal["quickly", "covertly"]
+Relation: TypeAlias = Literal["left", "right", "behind", "front", "around", "near", "away"]
+
+ACTIONS: tuple[str, ...] = ("navigate", "search", "observe")
+"""The actions of Fig. 2."""
+
+SIMPLE_MODES: tuple[str, ...] = ("quickly", "covertly")
+"""The simple navigation modes of Fig. 2."""
+
+RELATIONS: tuple[str, ...] = ("left", "right", "behind", "front", "around", "near", "away")
+"""The spatial relations of Fig. 2, in its order."""
+
+GOAL_RELATIONS: tuple[str, ...] = ("to", *RELATIONS)
+"""How a goal is introduced: ``to`` the object, or a spatial relation to it (Fig. 2's <goal>)."""
+
+
+class AstError(ValueError):
+    """A JSON document that is not a valid TBS AST; ``path`` names the faulty field."""
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: {reason}" if path else reason)
+
+
+@dataclass(frozen=True)
+class Leaf:
+    """An atomic spatial constraint: ``relation`` of the object named ``label``."""
+
+    relation: Relation
+    label: str
+
+
+@dataclass(frozen=True)
+class Not:
+    """Negation of a constraint; binds tightest."""
+
+    arg: Constraint
+
+
+@dataclass(frozen=True)
+class And:
+    """Both constraints hold; binds tighter than ``or``. Binary, as the paper's trees."""
+
+    left: Constraint
+    right: Constraint
+
+
+@dataclass(frozen=True)
+class Or:
+    """Either constraint holds; binds loosest. Binary, as the paper's trees."""
+
+    left: Constraint
+    right: Constraint
+
+
+Constraint: TypeAlias = Leaf | Not | And | Or
+"""A constraint tree (the paper's T_g or T_p)."""
+
+
+@dataclass(frozen=True)
+class PathConstraint:
+    """The path part of the mode: a relation to a path landmark, and that landmark's own constraints.
+
+    In "navigate around the building near the car to ..." ``relation`` is
+    ``around`` (the navigation term), ``label`` is ``Building`` (the paper's
+    ψ_p) and ``constraints`` is ``near Car`` (the tree T_p on ψ_p).
+    """
+
+    relation: Relation
+    label: str
+    constraints: Constraint | None = None
+
+
+@dataclass(frozen=True)
+class Goal:
+    """The goal object ψ_g, how it is reached (``to`` or a relation) and its constraints T_g."""
+
+    label: str
+    constraints: Constraint | None = None
+    relation: str = "to"
+
+
+@dataclass(frozen=True)
+class Command:
+    """A parsed TBS command."""
+
+    action: Action
+    goal: Goal
+    mode: SimpleMode | None = None
+    path_constraints: PathConstraint | None = None
+    direct_object: str | None = None
+
+
+def leaves(constraint: Constraint | None) -> Iterator[Leaf]:
+    """Yield the leaves of a constraint tree from left to right."""
+    if constraint is None:
+        return
+    if isinstance(constraint, Leaf):
+        yield constraint
+    elif isinstance(constraint, Not):
+        yield from leaves(constraint.arg)
+    else:
+        yield from leaves(constraint.left)
+        yield from leaves(constraint.right)
+
+
+# --- JSON form (DESIGN.md C3) -------------------------------------------------------------
+
+
+def constraint_to_json(constraint: Constraint | None) -> dict[str, Any] | None:
+    """Return the C3 JSON form: leaves ``{"relation", "label"}``, nodes ``{"op", "args"}``."""
+    if constraint is None:
+        return None
+    if isinstance(constraint, Leaf):
+        return {"relation": constraint.relation, "label": constraint.label}
+    if isinstance(constraint, Not):
+        return {"op": "not", "args": [constraint_to_json(constraint.arg)]}
+    op = "and" if isinstance(constraint, And) else "or"
+    return {
+        "op": op,
+        "args": [constraint_to_json(constraint.left), constraint_to_json(constraint.right)],
+    }
+
+
+def command_to_json(command: Command) -> dict[str, Any]:
+    """Return the command as the C3 JSON object (also the Command message's ``command`` field)."""
+    path = command.path_constraints
+    return {
+        "action": command.action,
+        "direct_object": command.direct_object,
+        "mode": command.mode,
+        "path_constraints": None
+        if path is None
+        else {
+            "relation": path.relation,
+            "label": path.label,
+            "constraints": constraint_to_json(path.constraints),
+        },
+        "goal": {
+            "relation": command.goal.relation,
+            "label": command.goal.label,
+            "constraints": constraint_to_json(command.goal.constraints),
+        },
+    }
+
+
+def _field(data: Mapping[str, Any], name: str, path: str) -> Any:
+    if name not in data:
+        raise AstError(f"{path}.{name}" if path else name, "missing")
+    return data[name]
+
+
+def _label(value: Any, path: str) -> str:
+    if not isinstance(value, str):
+        raise AstError(path, "expected a label name")
+    try:
+        return canonical_label(value)
+    except ValueError:
+        raise AstError(path, f"not a label name: {value!r}") from None
+
+
+def _choice(value: Any, allowed: tuple[str, ...], path: str) -> str:
+    if value not in allowed:
+        raise AstError(path, f"expected one of {', '.join(allowed)}, got {value!r}")
+    return value
+
+
+def constraint_from_json(data: Any, path: str = "constraints", depth: int = 0) -> Constraint | None:
+    """Rebuild a constraint tree from its C3 JSON form; raises :class:`AstError` naming the field."""
+    if data is None:
+        return None
+    if depth > 64:
+        raise AstError(path, "nested deeper than 64 levels")
+    if not isinstance(data, Mapping):
+        raise AstError(path, "expected an object")
+    if "op" in data:
+        op = _choice(data["op"], ("and", "or", "not"), f"{path}.op")
+        args = _field(data, "args", path)
+        want = 1 if op == "not" else 2
+        if not isinstance(args, list) or len(args) != want:
+            raise AstError(f"{path}.args", f"'{op}' takes {want} argument{'s' * (want > 1)}")
+        parts = [constraint_from_json(a, f"{path}.args[{i}]", depth + 1) for i, a in enumerate(args)]
+        if any(p is None for p in parts):
+            raise AstError(f"{path}.args", "an argument is null")
+        if op == "not":
+            return Not(parts[0])
+        return And(parts[0], parts[1]) if op == "and" else Or(parts[0], parts[1])
+    relation = _choice(_field(data, "relation", path), RELATIONS, f"{path}.relation")
+    return Leaf(relation, _label(_field(data, "label", path), f"{path}.label"))  # type: ignore[arg-type]
+
+
+def command_from_json(data: Any) -> Command:
+    """Rebuild a :class:`Command` from its C3 JSON form; raises :class:`AstError` naming the field."""
+    if not isinstance(data, Mapping):
+        raise AstError("", "expected an object")
+    action = _choice(_field(data, "action", ""), ACTIONS, "action")
+    mode = data.get("mode")
+    if mode is not None:
+        mode = _choice(mode, SIMPLE_MODES, "mode")
+    goal_data = _field(data, "goal", "")
+    if not isinstance(goal_data, Mapping):
+        raise AstError("goal", "expected an object")
+    goal = Goal(
+        label=_label(_field(goal_data, "label", "goal"), "goal.label"),
+        constraints=constraint_from_json(goal_data.get("constraints"), "goal.constraints"),
+        relation=_choice(goal_data.get("relation", "to"), GOAL_RELATIONS, "goal.relation"),
+    )
+    path_data = data.get("path_constraints")
+    path = None
+    if path_data is not None:
+        if not isinstance(path_data, Mapping):
+            raise AstError("path_constraints", "expected an object or null")
+        path = PathConstraint(
+            relation=_choice(
+                _field(path_data, "relation", "path_constraints"),
+                RELATIONS,
+                "path_constraints.relation",
+            ),  # type: ignore[arg-type]
+            label=_label(_field(path_data, "label", "path_constraints"), "path_constraints.label"),
+            constraints=constraint_from_json(path_data.get("constraints"), "path_constraints.constraints"),
+        )
+    direct = data.get("direct_object")
+    return Command(
+        action=action,  # type: ignore[arg-type]
+        goal=goal,
+        mode=mode,  # type: ignore[arg-type]
+        path_constraints=path,
+        direct_object=None if direct is None else _label(direct, "direct_object"),
+    )
+
+
+# --- canonical text -----------------------------------------------------------------------
+
+_PRECEDENCE = {Or: 1, And: 2, Not: 3, Leaf: 4}
+
+
+_RELATION_PHRASES = {
+    "left": "left of",
+    "right": "right of",
+    "behind": "behind",
+    "front": "in front of",
+    "around": "around",
+    "near": "near",
+    "away": "away from",
+    "to": "to",
+}
+
+
+def _relation_text(relation: str, label: str) -> str:
+    return f"{_RELATION_PHRASES[relation]} {label}"
+
+
+def _constraint_text(constraint: Constraint, parent: int = 0) -> str:
+    level = _PRECEDENCE[type(constraint)]
+    if isinstance(constraint, Leaf):
+        return _relation_text(constraint.relation, constraint.label)
+    if isinstance(constraint, Not):
+        return f"not {_constraint_text(constraint.arg, level)}"
+    word = "and" if isinstance(constraint, And) else "or"
+    # Left-associative: a right child of the same operator needs parentheses.
+    text = (
+        f"{_constraint_text(constraint.left, level)} {word} {_constraint_text(constraint.right, level + 1)}"
+    )
+    return f"({text})" if level < parent else text
+
+
+def to_text(command: Command) -> str:
+    """Return the canonical text of a command; parsing it gives the same ``Command`` back.
+
+    The form is Fig. 2's, with canonical CamelCase labels and parentheses only
+    where precedence (not > and > or, left-associative) needs them, e.g.
+    ``navigate covertly around Building to Car left of FireHydrant and near Tree``.
+    (relation phrases as in ``_RELATION_PHRASES``).
+    """
+    words = [command.action]
+    if command.direct_object is not None:
+        words.append(command.direct_object)
+    if command.mode is not None:
+        words.append(command.mode)
+    if command.path_constraints is not None:
+        path = command.path_constraints
+        words.append(_relation_text(path.relation, path.label))
+        if path.constraints is not None:
+            words.append(_constraint_text(path.constraints))
+    goal = command.goal
+    words.append(_relation_text(goal.relation, goal.label))
+    if goal.constraints is not None:
+        words.append(_constraint_text(goal.constraints))
+    return " ".join(words)

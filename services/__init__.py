@@ -1,0 +1,1 @@
+"""The tbsnav services (perception, grounding, planning, gateway), the router and the command line."""

@@ -1,0 +1,12 @@
+"""``tbsnav parse``: the TBS parser on the command line."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from services.cli import Commands
+
+
+def register(commands: Commands) -> None:
+    """Add ``tbsnav parse``."""

@@ -1,0 +1,1 @@
+"""The planning service: core modules without Zenoh, bus wiring in service.py, commands in cli.py."""

@@ -1,0 +1,52 @@
+"""``tbsnav router``: a Zenoh router run by eclipse-zenoh in router mode (no separate binary)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+from common.bus import add_zenoh_arguments, configure_logging, open_session, zenoh_config
+from common.system import deploy_path
+
+if TYPE_CHECKING:
+    from services.cli import Commands
+
+__all__ = ["main", "register"]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run a router until SIGINT or SIGTERM; exits 0 then, 1 if it cannot start."""
+    parser = argparse.ArgumentParser(
+        prog="tbsnav router",
+        description="Run the Zenoh router every local service and client connects to.",
+    )
+    add_zenoh_arguments(parser)
+    parser.set_defaults(config=str(deploy_path("router.json5")))
+    args = parser.parse_args(argv)
+    args.mode = "router"
+    configure_logging(args.log_level)
+    try:
+        conf = zenoh_config(args)
+        listening = conf.get_json("listen/endpoints")
+        session = open_session(conf)
+    except (ValueError, ConnectionError) as error:
+        print(f"tbsnav router: {error}", file=sys.stderr)
+        return 1
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    with session:
+        print(f"tbsnav router: up, zid {session.zid()}, listening on {listening}", flush=True)
+        stop.wait()
+    return 0
+
+
+def register(commands: Commands) -> None:
+    """Add ``tbsnav router``."""
+    commands.add_service(
+        "router", help="run the Zenoh router (default config deploy/router.json5)", main=main
+    )

@@ -1,0 +1,95 @@
+"""The path-cost interface between grounding and planning: c_ij for candidate goals and path landmarks."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.scene import Pose
+from common.world import World, pose_to_fields
+
+__all__ = [
+    "PathCostFn",
+    "PathCostQuery",
+    "costs_from_fields",
+    "costs_to_fields",
+    "query_from_fields",
+    "query_to_fields",
+]
+
+
+@dataclass(frozen=True)
+class PathCostQuery:
+    """Which costs c_ij grounding needs (Algorithm 1).
+
+    Row ``i`` of the answer is ``goals[i]``; column ``j`` is ``landmarks[j]``,
+    or the single column of a command without a path landmark (``landmarks``
+    empty). ``mode`` is the simple mode (``quickly``, ``covertly`` or ``None``),
+    ``path_relation`` the relation to the path landmark (``around``, ``left``,
+    ...) or ``None``, and ``goal_relation`` how the goal is reached (``to``
+    or a relation).
+    """
+
+    goals: tuple[str, ...]
+    landmarks: tuple[str, ...] = ()
+    mode: str | None = None
+    path_relation: str | None = None
+    goal_relation: str = "to"
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """The shape of the cost matrix: goals × max(1, landmarks)."""
+        return (len(self.goals), max(1, len(self.landmarks)))
+
+
+PathCostFn = Callable[[World, Pose, PathCostQuery], NDArray[np.float64]]
+"""Computes c_ij: a float array of ``query.shape``, ``inf`` where no path exists.
+
+Offline it is the planner core called in-process; between services it is a
+Zenoh query on ``Keys.path_cost`` answered by planning.
+"""
+
+
+def query_to_fields(
+    query: PathCostQuery, pose: Pose, request_id: str, world_seq: int | None = None
+) -> dict[str, Any]:
+    """The fields of a ``tbsnav.PathCostRequest/1`` message."""
+    return {
+        "request_id": request_id,
+        "goals": list(query.goals),
+        "landmarks": list(query.landmarks),
+        "mode": query.mode,
+        "path_relation": query.path_relation,
+        "goal_relation": query.goal_relation,
+        "pose": pose_to_fields(pose),
+        "world_seq": world_seq,
+    }
+
+
+def query_from_fields(fields: Mapping[str, Any]) -> PathCostQuery:
+    """The query of a validated PathCostRequest message."""
+    return PathCostQuery(
+        goals=tuple(fields["goals"]),
+        landmarks=tuple(fields["landmarks"]),
+        mode=fields["mode"],
+        path_relation=fields["path_relation"],
+        goal_relation=fields.get("goal_relation", "to"),
+    )
+
+
+def costs_to_fields(costs: NDArray[np.float64]) -> list[list[float | None]]:
+    """The ``costs`` field of a PathCostReply: rows of numbers, ``None`` for no path."""
+    return [[float(c) if math.isfinite(c) else None for c in row] for row in np.asarray(costs)]
+
+
+def costs_from_fields(rows: Sequence[Sequence[float | None]], query: PathCostQuery) -> NDArray[np.float64]:
+    """The cost matrix of a PathCostReply; raises ``ValueError`` if its shape does not fit the query."""
+    costs = np.array([[np.inf if c is None else float(c) for c in row] for row in rows], dtype=np.float64)
+    if costs.shape != query.shape:
+        raise ValueError(f"path costs of shape {costs.shape} do not fit the query's {query.shape}")
+    return costs

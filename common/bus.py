@@ -195,6 +195,11 @@ class Publisher:
         self._publisher.put(payload)
         return payload
 
+    @property
+    def matched(self) -> bool:
+        """Whether some subscriber currently matches this publisher's key."""
+        return self._publisher.matching_status.matching
+
     def put_encoded(self, payload: bytes) -> None:
         """Publish a payload already encoded (and validated) by :func:`common.codec.encode`."""
         self._publisher.put(payload)
@@ -232,15 +237,19 @@ class Asker:
                     return codec.decode(reply.ok.payload.to_bytes(), self.reply)
                 except MessageError as error:
                     raise QueryFailed(self.key, "malformed", f"reply does not decode: {error}") from None
-            raise QueryFailed(self.key, "error", _error_text(reply.err.payload.to_bytes()))
+            error = _service_error(reply.err.payload.to_bytes())
+            if error is None:
+                # Zenoh's own error replies (a timeout of an answerer that never replied) are bare text.
+                break
+            raise QueryFailed(self.key, "error", error)
         raise QueryFailed(self.key, "no_reply", f"no answer within {timeout:g} s")
 
 
-def _error_text(payload: bytes) -> str:
+def _service_error(payload: bytes) -> str | None:
     try:
         message = codec.decode(payload, schemas.SERVICE_ERROR)
     except MessageError:
-        return payload[:200].decode("utf-8", "replace")
+        return None
     return f"{message['service']}: {message['reason']}: {message['message']}"
 
 
@@ -291,6 +300,8 @@ class Node:
     ) -> None:
         if name is not None:
             self.name = name
+        elif declaration is not None:
+            self.name = declaration.name
         self.session = session
         self.keys = keys
         self.declaration: Participant = declaration or load_system().service(self.name)
@@ -524,6 +535,10 @@ class Service(Node):
             self.report(error.reason, error.message, key=key, command_id=error.command_id)
             responder.fail(error.reason, error.message, error.command_id)
             return
+        except Exception as error:
+            # Answer at once rather than leave the asker waiting for its timeout; _run reports it.
+            responder.fail("internal", f"{type(error).__name__}: {error}")
+            raise
         if fields is not None:
             responder.reply(fields)
 

@@ -151,7 +151,10 @@ def encode(
     }
     if validate:
         _validate(document, schema, MAX_DEPTH)
-    return msgpack.packb(document, use_bin_type=True)
+    try:
+        return msgpack.packb(document, use_bin_type=True)
+    except (OverflowError, TypeError, ValueError) as error:
+        raise MessageError("bad_value", f"cannot pack: {error}", schema) from None
 
 
 def _validate(document: dict[str, Any], schema: str, max_depth: int) -> None:

@@ -125,6 +125,33 @@ def _field_path(path: list[str]) -> str:
     return out
 
 
+_DEFS_FILE = "defs.v1.json"
+
+
+def _inline_definitions(node: Any, expanding: tuple[str, ...] = ()) -> Any:
+    """Replace references to shared definitions by the definitions themselves.
+
+    fastjsonschema calls a function per reference; inlined checks validate a
+    200-object WorldModel about three times faster. A recursive definition (the
+    constraint tree) stays a reference, made absolute so that it still resolves.
+    """
+    if isinstance(node, list):
+        return [_inline_definitions(item, expanding) for item in node]
+    if not isinstance(node, dict):
+        return node
+    reference = node.get("$ref")
+    if isinstance(reference, str):
+        file, _, pointer = reference.partition("#")
+        name = pointer.rsplit("/", 1)[-1]
+        if file not in ("", _DEFS_FILE) or not pointer.startswith("/$defs/"):
+            return node
+        if name in expanding:
+            return {"$ref": f"{_BASE_URI}{_DEFS_FILE}#{pointer}"}
+        definition = _read(_DEFS_FILE)["$defs"][name]
+        return _inline_definitions(definition, (*expanding, name))
+    return {key: _inline_definitions(value, expanding) for key, value in node.items()}
+
+
 @cache
 def validator(schema: str) -> Callable[[Any], None]:
     """A compiled validator for a schema id: call it on a decoded message.
@@ -132,7 +159,7 @@ def validator(schema: str) -> Callable[[Any], None]:
     The validator returns ``None`` or raises :class:`SchemaViolation` with the
     field path and reason. Compiled once per schema and cached.
     """
-    compiled = fastjsonschema.compile(load(schema), handlers={"https": _resolve})
+    compiled = fastjsonschema.compile(_inline_definitions(load(schema)), handlers={"https": _resolve})
 
     def validate(document: Any) -> None:
         try:

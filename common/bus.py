@@ -189,11 +189,11 @@ class Publisher:
         self.source = source
         self._publisher = session.declare_publisher(key)
 
-    def put(self, fields: Mapping[str, Any]) -> bytes:
-        """Encode and publish a message; returns the payload sent."""
-        payload = codec.encode(self.schema, fields, source=self.source)
-        self._publisher.put(payload)
-        return payload
+    def put(self, fields: Mapping[str, Any], *, stamp_ns: int | None = None) -> int:
+        """Encode and publish a message; returns its ``stamp_ns`` (now, unless given)."""
+        stamp = codec.now_ns() if stamp_ns is None else stamp_ns
+        self._publisher.put(codec.encode(self.schema, fields, source=self.source, stamp_ns=stamp))
+        return stamp
 
     @property
     def matched(self) -> bool:
@@ -307,10 +307,13 @@ class Node:
         self.declaration: Participant = declaration or load_system().service(self.name)
         self.log = logging.getLogger(f"tbsnav.{self.name}")
         self.stats: Counter[str] = Counter()
+        self.declared: set[tuple[str, str]] = set()
+        """What this node has declared, as (kind, key name): checked against deploy/system.toml by tests."""
         self._publishers: list[Publisher] = []
 
     def _endpoint(self, kind: str, key_name: str) -> tuple[Endpoint, str]:
         endpoint = self.declaration.find(kind, key_name)
+        self.declared.add((kind, key_name))
         return endpoint, self.keys.by_name(key_name)
 
     def publisher(self, key_name: str) -> Publisher:
@@ -481,6 +484,24 @@ class Service(Node):
             self._enqueue(work, received, responder)
 
         self._inputs.append(self.session.declare_queryable(key, on_query))
+
+    def watch_liveliness(self, handler: Callable[[str, bool], None]) -> None:
+        """Follow the robot's liveliness tokens: ``handler(service, alive)`` runs on the worker.
+
+        Tokens already present are reported at once (``alive=True``).
+        """
+
+        def on_change(sample: zenoh.Sample) -> None:
+            try:
+                service = self.keys.service_from_alive(str(sample.key_expr))
+            except ValueError:
+                return
+            alive = sample.kind == zenoh.SampleKind.PUT
+            self._enqueue(_Work(partial(handler, service, alive), "liveliness change"), str(sample.key_expr))
+
+        self._inputs.append(
+            self.session.liveliness().declare_subscriber(self.keys.alive_all, on_change, history=True)
+        )
 
     def every(self, period_s: float, action: Callable[[], None]) -> None:
         """Run ``action`` on the worker every ``period_s`` seconds."""

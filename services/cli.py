@@ -18,6 +18,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "services.grounding.cli",
     "services.planning.cli",
     "services.gateway.cli",
+    "services.launcher",
+    "services.demo",
 )
 """Modules that add subcommands; each has ``register(commands: Commands) -> None``."""
 

@@ -1,12 +1,90 @@
-"""Subcommands of the gateway service."""
+"""Subcommands of the gateway: the ``gateway`` service and the ``chat`` client."""
 
 from __future__ import annotations
 
+import argparse
+import atexit
+import contextlib
+import sys
+from pathlib import Path
 from typing import TYPE_CHECKING
 
+from common.bus import add_zenoh_arguments, configure_logging, open_session, zenoh_config
+from common.keys import Keys
+
 if TYPE_CHECKING:
+    from common.world import World
     from services.cli import Commands
 
 
+def chat(args: argparse.Namespace) -> int:
+    """``tbsnav chat``: interactive, or ``--send TEXT`` (repeatable) printing each reply as JSON."""
+    from services.gateway.chat import ChatClient, ChatSession, reply_json
+
+    configure_logging(args.log_level if args.log_level != "info" else "warning")
+    try:
+        session = open_session(zenoh_config(args))
+    except (ValueError, ConnectionError) as error:
+        print(f"tbsnav chat: {error}", file=sys.stderr)
+        return 1
+    with session:
+        client = ChatClient(session, Keys(args.robot), client_id=args.client, timeout=args.timeout)
+        if args.send:
+            replies = [client.send(text) for text in args.send]
+            for reply in replies:
+                print(reply_json(reply), flush=True)
+            answered = all("schema" in reply for reply in replies)
+            return 0 if answered else 1
+        _enable_line_editing()
+        ChatSession(client, draw_scene=_draw_scene).run()
+    return 0
+
+
+def _enable_line_editing() -> None:
+    """Line editing and a history file, where the platform has readline."""
+    try:
+        import readline
+    except ImportError:  # pragma: no cover - platforms without readline
+        return
+    history = Path.home() / ".tbsnav_history"
+    with contextlib.suppress(OSError):
+        readline.read_history_file(history)
+    readline.set_history_length(1000)
+    atexit.register(readline.write_history_file, history)
+
+
+def _draw_scene(world: World, path: Path) -> None:
+    from services.gateway.pictures import draw_world_png
+
+    draw_world_png(world, path)
+
+
+def gateway_main(argv: list[str]) -> int:
+    """``tbsnav gateway``: the service (imported only when it runs)."""
+    from services.gateway.service import main
+
+    return main(argv)
+
+
 def register(commands: Commands) -> None:
-    """Add this service's subcommands to ``tbsnav``."""
+    """Add ``tbsnav gateway`` and ``tbsnav chat``."""
+    commands.add_service(
+        "gateway", help="run the gateway service (TBS text in, CommandReply out)", main=gateway_main
+    )
+    parser = commands.add(
+        "chat",
+        help="talk to the robot: type TBS commands (or --send them from a script)",
+        description="Chat with the robot through the gateway. Interactive with line editing and history; "
+        "--send TEXT (repeatable) prints each reply as one JSON line instead.",
+    )
+    add_zenoh_arguments(parser)
+    parser.add_argument(
+        "--send", action="append", metavar="TEXT", help="send TEXT and print the reply as JSON"
+    )
+    parser.add_argument(
+        "--client", help="client id (default: chat-<random>); the same id continues a dialogue"
+    )
+    parser.add_argument(
+        "--timeout", type=float, default=10.0, help="seconds to wait for each reply (default 10)"
+    )
+    parser.set_defaults(run=chat)

@@ -1,0 +1,37 @@
+"""Pictures for the chat client and the demo: the world, and an answer drawn over it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from common.pictures import draw_world, new_figure, save_figure
+from common.scene import Pose
+from common.world import World
+
+__all__ = ["draw_answer_png", "draw_world_png"]
+
+
+def draw_world_png(world: World, path: Path, pose: Pose | None = None) -> Path:
+    """The world with numbered objects, as a PNG."""
+    figure, axes = new_figure()
+    draw_world(axes, world, pose, title=f"world {world.seq} ({world.mode}), {len(world.objects)} objects")
+    return save_figure(figure, path)
+
+
+def draw_answer_png(world: World, pose: Pose | None, reply: dict[str, Any], path: Path) -> Path:
+    """A CommandReply over the world: goal probabilities, the path landmark and the path."""
+    probabilities = {d["id"]: d["probability"] for d in reply.get("goal_distribution") or []}
+    landmark = reply.get("path_landmark")
+    route = (reply.get("path") or {}).get("waypoints")
+    figure, axes = new_figure()
+    draw_world(
+        axes,
+        world,
+        pose,
+        probabilities=probabilities,
+        path=route,
+        highlight=[landmark["id"]] if landmark else [],
+        title=f"“{reply.get('text', '')}”\n{reply.get('status')}: {reply.get('message', '')[:90]}",
+    )
+    return save_figure(figure, path)

@@ -1,0 +1,160 @@
+"""The gateway service: answers TBS text queries (C4) by driving grounding and planning over the bus."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import uuid
+from typing import Any, Self
+
+import zenoh
+
+from common.bus import QueryFailed, Responder, Service, service_main
+from common.codec import Message, MessageError
+from common.keys import Keys
+from common.scene import Pose
+from common.system import load_system
+from common.world import World, WorldError, pose_from_fields, world_from_fields
+from services.gateway.dialogue import Conversation, ConversationSettings, Dispatch, describe_object
+
+__all__ = ["GatewayService", "main"]
+
+_TICK_S = 0.02
+
+
+class GatewayService(Service):
+    """Answer TBS commands from chat clients: parse, publish, collect grounding and plan, reply."""
+
+    name = "gateway"
+
+    def __init__(
+        self, session: zenoh.Session, keys: Keys, settings: ConversationSettings | None = None
+    ) -> None:
+        super().__init__(session, keys)
+        self.conversation = Conversation(settings)
+        self.responders: dict[str, Responder] = {}
+        self.alive: set[str] = set()
+        self.expected = [s.name for s in load_system().services if s.name != self.name]
+        self.world: World | None = None
+        self.pose: Pose | None = None
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        defaults = ConversationSettings()
+        parser.add_argument(
+            "--deadline",
+            type=float,
+            default=defaults.deadline_s,
+            help=f"seconds before a command gets a timeout reply (default {defaults.deadline_s:g})",
+        )
+        parser.add_argument(
+            "--clarify-ratio",
+            type=float,
+            default=defaults.clarify_ratio,
+            help="ask which object is meant when the second goal has at least this fraction of the "
+            f"first's probability (default {defaults.clarify_ratio:g}; above 1 never asks)",
+        )
+        parser.add_argument(
+            "--candidates",
+            type=int,
+            default=defaults.candidates,
+            help=f"objects listed in clarify and ok replies (default {defaults.candidates})",
+        )
+
+    @classmethod
+    def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:
+        if args.deadline <= 0 or args.clarify_ratio <= 0 or args.candidates < 1:
+            raise ValueError("--deadline and --clarify-ratio must be positive and --candidates at least 1")
+        settings = ConversationSettings(
+            deadline_s=args.deadline, clarify_ratio=args.clarify_ratio, candidates=args.candidates
+        )
+        return cls(session, keys, settings)
+
+    def declare(self) -> None:
+        self.commands = self.publisher("command")
+        self.subscribe("world", self.on_world)
+        self.subscribe("pose", self.on_pose)
+        self.subscribe("grounding", self.on_grounding)
+        self.subscribe("plan", self.on_plan)
+        self.subscribe("error_all", self.on_error)
+        self.watch_liveliness(self.on_liveliness)
+        self.answer("gateway_command", self.on_request, envelope=False, on_malformed=self.malformed_reply)
+        self.every(_TICK_S, self.on_tick)
+
+    def on_start(self) -> None:
+        for key, handler in (("world", self.on_world), ("pose", self.on_pose)):
+            try:
+                handler(self.asker(key).ask(timeout=1.0))
+            except QueryFailed as error:
+                self.log.info("no %s yet (%s); waiting for one", key, error)
+
+    def on_stop(self) -> None:
+        self._send(self.conversation.abandon("the gateway is shutting down"))
+
+    # -- inputs --
+    def on_world(self, message: Message) -> None:
+        try:
+            self.world = world_from_fields(message.fields)
+        except WorldError as error:
+            self.report("malformed", f"unusable world model: {error}", key=self.keys.world)
+
+    def on_pose(self, message: Message) -> None:
+        self.pose = pose_from_fields(message.fields)
+
+    def on_liveliness(self, service: str, alive: bool) -> None:
+        (self.alive.add if alive else self.alive.discard)(service)
+
+    def on_request(self, request: Message | None, responder: Responder) -> dict[str, Any] | None:
+        assert request is not None  # the endpoint declares a request schema
+        world_ids = self.world.ids if self.world is not None else []
+        outcome = self.conversation.receive(request["text"], request["client"], time.monotonic(), world_ids)
+        if not isinstance(outcome, Dispatch):
+            return outcome.fields
+        self.responders[outcome.command_id] = responder
+        self.conversation.dispatched(outcome.command_id, self.commands.put(outcome.fields))
+        return None
+
+    def on_grounding(self, message: Message) -> None:
+        self._send(
+            self.conversation.on_grounding(message.fields, message.stamp_ns, time.monotonic(), self.describe)
+        )
+
+    def on_plan(self, message: Message) -> None:
+        self._send(self.conversation.on_plan(message.fields, message.stamp_ns, self.describe))
+
+    def on_error(self, message: Message) -> None:
+        self._send(self.conversation.on_error(message.fields))
+
+    def on_tick(self) -> None:
+        self._send(self.conversation.expire(time.monotonic(), self.alive, self.expected))
+
+    def malformed_reply(self, error: MessageError) -> dict[str, Any]:
+        """The CommandReply for a request that is not ``{"text": str, "client": str}``."""
+        message = f"malformed request ({error}); send a msgpack map {{'text': str, 'client': str}}"
+        return Conversation.error_fields(uuid.uuid4().hex, message)
+
+    # -- outputs --
+    def describe(self, object_id: str) -> str:
+        """Words for an object, from the latest world and pose."""
+        if self.world is None or self.pose is None:
+            return f"object {object_id}"
+        try:
+            return describe_object(self.world, self.pose, object_id)
+        except KeyError:
+            return f"object {object_id}"
+
+    def _send(self, replies: dict[str, dict[str, Any]]) -> None:
+        for command_id, fields in replies.items():
+            responder = self.responders.pop(command_id, None)
+            if responder is not None:
+                responder.reply(fields)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``tbsnav gateway``: run the gateway service."""
+    return service_main(GatewayService, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,12 +1,97 @@
-"""Subcommands of the perception service."""
+"""``tbsnav perceive`` (the world model of a scene, offline) and ``tbsnav perception`` (the service)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import argparse
+import json
+from typing import TYPE_CHECKING, Any
+
+from common.geometry import centroid, polygon_area
+from common.world import World, pose_to_fields, world_to_fields
+from services.perception.options import add_perception_arguments, perceiver_from_arguments
 
 if TYPE_CHECKING:
     from services.cli import Commands
 
+__all__ = ["perceive_document", "register", "world_table"]
+
+_TABLE_LABELS = 3
+"""Labels shown per object in the readable table."""
+
 
 def register(commands: Commands) -> None:
-    """Add this service's subcommands to ``tbsnav``."""
+    """Add ``tbsnav perceive`` and the ``tbsnav perception`` service."""
+    parser = commands.add(
+        "perceive",
+        help="print the world model the perception service would publish for a scene",
+        description=(
+            "Print the world model that the perception service would publish for a scene: the scene as "
+            "given (oracle, the default) or, with --sensed, what one simulated LADAR scan from the robot's "
+            "pose sees."
+        ),
+    )
+    add_perception_arguments(parser)
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--sources",
+        action="store_true",
+        help="also name the scene object each sensed object came from (evaluation only; not on the bus)",
+    )
+    parser.set_defaults(run=run_perceive)
+    commands.add_service("perception", help="run the perception service", main=_service_main)
+
+
+def _service_main(argv: list[str]) -> int:
+    # Imported here so that offline commands never load Zenoh.
+    from services.perception.service import main
+
+    return main(argv)
+
+
+def perceive_document(world: World, sources: dict[str, str] | None = None) -> dict[str, Any]:
+    """The JSON of ``tbsnav perceive --json``: the WorldModel fields, and each object's source if given."""
+    document = world_to_fields(world)
+    if sources is not None:
+        for item in document["objects"]:
+            item["source"] = sources[item["id"]]
+    return document
+
+
+def world_table(world: World, sources: dict[str, str] | None = None) -> str:
+    """The world as a readable table: id, centre, area, vertices and the most likely labels."""
+    head = f"world: {world.mode}, seq {world.seq}, {len(world.objects)} objects, bounds {list(world.bounds)}"
+    columns = ["id", *(["source"] if sources is not None else []), "centre", "area m²", "vertices", "labels"]
+    rows = []
+    for obj in world.objects:
+        x, y = centroid(obj.points)
+        ranked = sorted(obj.labels.items(), key=lambda item: -item[1])[:_TABLE_LABELS]
+        labels = ", ".join(f"{name} {p:.2f}" for name, p in ranked) if ranked else "unknown (uniform)"
+        rows.append(
+            [
+                obj.id,
+                *([sources[obj.id]] if sources is not None else []),
+                f"({x:.2f}, {y:.2f})",
+                f"{polygon_area(obj.points):.2f}",
+                str(len(obj.polygon)),
+                labels,
+            ]
+        )
+    widths = [max(len(r[i]) for r in [columns, *rows]) for i in range(len(columns))]
+    lines = [
+        "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip()
+        for row in [columns, *rows]
+    ]
+    return "\n".join([head, *lines])
+
+
+def run_perceive(args: argparse.Namespace) -> int:
+    """Print the world model of ``--scene`` (JSON with ``--json``, else a table)."""
+    perceiver = perceiver_from_arguments(args)
+    sources = perceiver.sources() if args.sources else None
+    if args.json:
+        document = perceive_document(perceiver.world, sources)
+        document["robot"] = pose_to_fields(perceiver.pose)
+        print(json.dumps(document))
+    else:
+        print(world_table(perceiver.world, sources))
+    return 0

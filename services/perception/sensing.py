@@ -1,0 +1,157 @@
+"""One scene perceived: the oracle, or scans (LADAR → classifier → clusters → tracks) as the robot moves."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from common.scene import Pose, Scene, SceneObject
+from common.world import World
+from services.perception.classifier import Classifier, default_classifier
+from services.perception.clustering import cluster_points
+from services.perception.config import SensorConfig
+from services.perception.lidar import Scan, scan, segments_from_polygons
+from services.perception.motion import Route
+from services.perception.oracle import oracle_world, split_terrain, true_class
+from services.perception.tracking import Observation, Tracker, free_id_prefix
+
+__all__ = ["COORDINATE_DECIMALS", "Perceiver", "Sensing"]
+
+COORDINATE_DECIMALS = 3
+"""Sensed polygons are rounded to millimetres: finer is noise, and it keeps messages small."""
+
+
+class Sensing:
+    """Simulated sensing of one scene.
+
+    Terrain (:func:`services.perception.oracle.is_terrain`) blocks no beam and
+    is reported from the scene as given, under its scene id. Every other
+    object is only known from the returns it gave: the world lists the tracks
+    (ids ``t1``, ``t2``, ... in order of first sighting; the prefix grows to
+    ``tt`` if a scene id already looks like that, so a track never shares a
+    scene object's id), each with the envelope of its returns and the
+    normalised mean of their label scores.
+    """
+
+    def __init__(self, scene: Scene, config: SensorConfig, rng: np.random.Generator) -> None:
+        self.config = config
+        self.rng = rng
+        self.terrain, self.solid = split_terrain(scene)
+        self.classifier: Classifier = config.classifier or default_classifier()
+        self.segments = segments_from_polygons([o.points for o in self.solid])
+        self._row_of_owner = np.array(
+            [self.classifier.row_of(true_class(o)) for o in self.solid], dtype=np.intp
+        )
+        prefix = free_id_prefix([o.id for o in scene.objects])
+        self.tracker = Tracker(len(self.classifier.labels), len(self.solid), config.tracking, prefix)
+
+    def observe(self, pose: Pose) -> tuple[Scan, Observation]:
+        """One scan from ``pose``: its returns, their label scores and their clusters (no tracking)."""
+        returns = scan(pose, self.segments, self.config.lidar, self.rng)
+        scores = self.classifier.point_scores(self._row_of_owner[returns.owner], self.rng)
+        clusters = cluster_points(returns.points, self.config.clustering)
+        return returns, Observation(returns.points, scores, returns.owner, clusters)
+
+    def update(self, pose: Pose) -> None:
+        """Scan from ``pose`` and merge the result into the tracks."""
+        _, observation = self.observe(pose)
+        self.tracker.update(observation)
+
+    def objects(self) -> tuple[SceneObject, ...]:
+        """The world's objects: the terrain as given, then every track so far."""
+        terrain = tuple(SceneObject(o.id, o.polygon, dict(o.labels)) for o in self.terrain)
+        tracks = tuple(
+            SceneObject(
+                track.id,
+                tuple(map(tuple, np.round(track.polygon, COORDINATE_DECIMALS).tolist())),
+                self.classifier.distribution(track.score_sum),
+            )
+            for track in self.tracker.tracks
+        )
+        return terrain + tracks
+
+    def sources(self) -> dict[str, str]:
+        """For evaluation only: the scene object most of each track's returns came from."""
+        return {track.id: self.solid[track.source].id for track in self.tracker.tracks}
+
+
+class Perceiver:
+    """The perception core the service and ``tbsnav perceive`` share: a scene, a pose, the latest world.
+
+    The robot starts at ``pose`` (default: the scene's). In oracle mode the
+    world is the scene as given whatever the pose; in sensed mode the first
+    scan is taken at once and every move rescans. ``world.seq`` grows by one whenever the
+    world's content changes.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        sensed: bool = False,
+        config: SensorConfig | None = None,
+        seed: int = 0,
+        pose: Pose | None = None,
+    ) -> None:
+        self.scene = scene
+        self.pose = pose or scene.robot
+        self._bounds = scene.planning_bounds()
+        self._sensing = (
+            Sensing(scene, config or SensorConfig(), np.random.default_rng(seed)) if sensed else None
+        )
+        self._route: Route | None = None
+        self._travelled = 0.0
+        if self._sensing is None:
+            self.world = oracle_world(scene)
+        else:
+            self._sensing.update(self.pose)
+            self.world = World(self._sensing.objects(), self._bounds, 0, "sensed")
+
+    @property
+    def sensed(self) -> bool:
+        """Whether the world comes from simulated sensing."""
+        return self._sensing is not None
+
+    @property
+    def driving(self) -> bool:
+        """Whether a drive is under way."""
+        return self._route is not None
+
+    def set_pose(self, pose: Pose) -> bool:
+        """Place the robot (ending any drive); returns whether the world changed."""
+        self._route = None
+        return self._move(pose)
+
+    def drive(self, waypoints: Sequence[Sequence[float]], speed_mps: float) -> None:
+        """Start driving from the current pose through ``waypoints``; an empty list stops the robot."""
+        route = Route.through(self.pose, waypoints, speed_mps)
+        self._route = route if route.length > 0 else None
+        self._travelled = 0.0
+
+    def advance(self, seconds: float) -> tuple[bool, bool]:
+        """Drive on for ``seconds``; returns (whether the robot moved, whether the world changed)."""
+        if self._route is None or seconds <= 0:
+            return False, False
+        self._travelled += self._route.speed_mps * seconds
+        pose = self._route.pose_at(self._travelled)
+        if self._travelled >= self._route.length:
+            self._route = None
+        return True, self._move(pose)
+
+    def sources(self) -> dict[str, str]:
+        """For evaluation only: each sensed object's scene object (identity in oracle mode)."""
+        if self._sensing is None:
+            return {o.id: o.id for o in self.world.objects}
+        return {**{o.id: o.id for o in self._sensing.terrain}, **self._sensing.sources()}
+
+    def _move(self, pose: Pose) -> bool:
+        self.pose = pose
+        if self._sensing is None:
+            return False
+        self._sensing.update(pose)
+        objects = self._sensing.objects()
+        if objects == self.world.objects:
+            return False
+        self.world = World(objects, self._bounds, self.world.seq + 1, "sensed")
+        return True

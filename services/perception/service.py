@@ -1,0 +1,151 @@
+"""The perception service: the Perceiver core on the bus (world and pose published, answered, driven)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any, Self
+
+import zenoh
+
+from common.bus import Responder, Service, service_main
+from common.codec import Message
+from common.keys import Keys
+from common.world import pose_from_fields, pose_to_fields, world_to_fields
+from services.perception.options import add_perception_arguments, perceiver_from_arguments
+from services.perception.sensing import Perceiver
+
+__all__ = ["DEFAULT_DRIVE_PERIOD_S", "DEFAULT_RATE_HZ", "PerceptionService", "main"]
+
+DEFAULT_RATE_HZ = 1.0
+"""How often the latest world and pose are republished, changed or not."""
+
+DEFAULT_DRIVE_PERIOD_S = 0.1
+"""Time step of a drive: the robot moves (and, sensed, rescans) this often."""
+
+MAX_RATE_HZ = 1000.0
+"""Fastest republish rate accepted."""
+
+MAX_DRIVE_PERIOD_S = 60.0
+"""Longest drive time step accepted."""
+
+
+class PerceptionService(Service):
+    """Perception: publishes the world model and the robot's pose, answers for the latest, moves the robot."""
+
+    name = "perception"
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        perceiver: Perceiver,
+        *,
+        rate_hz: float = DEFAULT_RATE_HZ,
+        drive_period_s: float = DEFAULT_DRIVE_PERIOD_S,
+    ) -> None:
+        super().__init__(session, keys)
+        if not (0 <= rate_hz <= MAX_RATE_HZ):
+            raise ValueError(f"--rate: expected 0..{MAX_RATE_HZ:g} Hz, got {rate_hz:g}")
+        if not (0 < drive_period_s <= MAX_DRIVE_PERIOD_S):
+            raise ValueError(
+                f"--drive-period: expected a number in (0, {MAX_DRIVE_PERIOD_S:g}] s, got {drive_period_s:g}"
+            )
+        self.perceiver = perceiver
+        self.rate_hz = rate_hz
+        self.drive_period_s = drive_period_s
+        self._last_step = time.monotonic()
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        """The scene and sensing flags, the republish rate and the drive time step."""
+        add_perception_arguments(parser)
+        parser.add_argument(
+            "--rate",
+            type=float,
+            default=DEFAULT_RATE_HZ,
+            metavar="HZ",
+            help=f"republish world and pose this often; 0: only on change (default: {DEFAULT_RATE_HZ:g})",
+        )
+        parser.add_argument(
+            "--drive-period",
+            type=float,
+            default=DEFAULT_DRIVE_PERIOD_S,
+            metavar="S",
+            help=f"time step of a drive, seconds (default: {DEFAULT_DRIVE_PERIOD_S:g})",
+        )
+
+    @classmethod
+    def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:
+        """Load the scene and settings; a bad one raises a ``ValueError`` (exit 2) naming the field."""
+        return cls(
+            session, keys, perceiver_from_arguments(args), rate_hz=args.rate, drive_period_s=args.drive_period
+        )
+
+    def declare(self) -> None:
+        """World and pose out (published and answered), pose_set and drive in, timers."""
+        self.world_out = self.publisher("world")
+        self.pose_out = self.publisher("pose")
+        self.subscribe("pose_set", self.on_pose_set)
+        self.subscribe("drive", self.on_drive)
+        self.answer("world", self.on_world_query)
+        self.answer("pose", self.on_pose_query)
+        if self.rate_hz > 0:
+            self.every(1.0 / self.rate_hz, self.publish_all)
+        self.every(self.drive_period_s, self.step)
+
+    def on_start(self) -> None:
+        """Publish the first world and pose at once."""
+        self.publish_all()
+
+    # -- inputs --
+    def on_pose_set(self, message: Message) -> None:
+        """Place the robot (ending any drive); publish the pose, and the world if it changed."""
+        changed = self.perceiver.set_pose(pose_from_fields(message.fields))
+        self._publish(world=changed)
+
+    def on_drive(self, message: Message) -> None:
+        """Start driving along the waypoints (an empty list stops the robot)."""
+        try:
+            self.perceiver.drive(message["waypoints"], message["speed_mps"])
+        except ValueError as error:
+            self.report("malformed", f"drive request: {error}", key=self.keys.drive)
+            return
+        self._last_step = time.monotonic()
+
+    def on_world_query(self, request: Message | None, responder: Responder) -> dict[str, Any]:
+        """The latest world."""
+        return world_to_fields(self.perceiver.world)
+
+    def on_pose_query(self, request: Message | None, responder: Responder) -> dict[str, float]:
+        """The latest pose."""
+        return pose_to_fields(self.perceiver.pose)
+
+    # -- timers --
+    def step(self) -> None:
+        """Advance a drive by the time since the last step; publish what changed."""
+        now = time.monotonic()
+        # A late timer moves the robot as far as the elapsed time says, so its speed stays true.
+        elapsed, self._last_step = now - self._last_step, now
+        moved, changed = self.perceiver.advance(min(elapsed, 10 * self.drive_period_s))
+        if moved:
+            self._publish(world=changed)
+
+    def publish_all(self) -> None:
+        """Publish the latest world and pose, changed or not."""
+        self._publish(world=True)
+
+    def _publish(self, *, world: bool) -> None:
+        if world:
+            self.world_out.put(world_to_fields(self.perceiver.world))
+        self.pose_out.put(pose_to_fields(self.perceiver.pose))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``tbsnav perception [flags]``."""
+    return service_main(PerceptionService, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""The perception service over real Zenoh sessions: world and pose out, pose set and drive in, bad input."""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+import pytest
+import zenoh
+from support import bus_flags, stop_process, tbsnav_process, wait_until
+
+import schemas
+from common import codec
+from common.bus import Node
+from common.keys import Keys
+from common.scene import default_scene
+from common.system import Endpoint, Participant
+from common.world import world_to_fields
+from services.perception.sensing import Perceiver
+from services.perception.service import PerceptionService, main
+
+pytestmark = pytest.mark.integration
+
+CLIENT = Participant(
+    name="tester",
+    module=None,
+    publishes=(
+        Endpoint("pose_set", schema=schemas.ROBOT_POSE),
+        Endpoint("drive", schema=schemas.DRIVE_REQUEST),
+    ),
+    asks=(Endpoint("world", reply=schemas.WORLD_MODEL), Endpoint("pose", reply=schemas.ROBOT_POSE)),
+    is_service=False,
+)
+
+
+class Inbox:
+    """Every payload on a key, decoded, in a queue."""
+
+    def __init__(self, session: zenoh.Session, key: str, schema: str) -> None:
+        self.messages: queue.Queue = queue.Queue()
+        self._subscriber = session.declare_subscriber(
+            key, lambda sample: self.messages.put(codec.decode(sample.payload.to_bytes(), schema))
+        )
+
+    def next(self, timeout: float = 10.0, where: Callable = lambda m: True):
+        """The next message that satisfies ``where``; fails the test after ``timeout``."""
+        return wait_until(lambda: self._take(where), timeout=timeout, what="a matching message")
+
+    def _take(self, where: Callable):
+        while True:
+            try:
+                message = self.messages.get_nowait()
+            except queue.Empty:
+                return None
+            if where(message):
+                return message
+
+
+@contextmanager
+def serve(session: zenoh.Session, keys: Keys, perceiver: Perceiver, **options) -> Iterator[PerceptionService]:
+    """A PerceptionService serving in a thread until the block ends."""
+    service = PerceptionService(session, keys, perceiver, **options)
+    service.start()
+    stop = threading.Event()
+    worker = threading.Thread(target=service.serve, args=(stop,), daemon=True)
+    worker.start()
+    try:
+        yield service
+    finally:
+        stop.set()
+        worker.join(timeout=10)
+        service.stop()
+
+
+@pytest.fixture
+def sensed_service(session_factory, keys) -> Iterator[PerceptionService]:
+    perceiver = Perceiver(default_scene(), sensed=True)
+    with serve(session_factory(), keys, perceiver, rate_hz=0.0, drive_period_s=0.02) as service:
+        yield service
+
+
+@pytest.fixture
+def client(session_factory, keys) -> Node:
+    return Node(session_factory(), keys, declaration=CLIENT)
+
+
+def test_world_is_published_at_the_rate_and_answered_as_a_query(session_factory, keys, client):
+    observer = session_factory()
+    worlds = Inbox(observer, keys.world, schemas.WORLD_MODEL)
+    poses = Inbox(observer, keys.pose, schemas.ROBOT_POSE)
+    perceiver = Perceiver(default_scene())
+    with serve(session_factory(), keys, perceiver, rate_hz=20.0):
+        reply = client.asker("world").ask(timeout=5.0)
+        assert reply.fields == world_to_fields(perceiver.world)
+        assert reply.source == "perception"
+        assert [o["id"] for o in reply["objects"]] == [o.id for o in default_scene().objects]
+        # A late subscriber still gets the world: it is republished at the rate.
+        assert worlds.next()["mode"] == "oracle"
+        pose = poses.next()
+        assert (pose["x"], pose["y"]) == (10.0, 0.0)
+        assert client.asker("pose").ask(timeout=5.0)["yaw"] == pytest.approx(1.5708)
+
+
+def test_a_pose_set_moves_the_robot_and_changes_the_sensed_world(
+    session_factory, keys, client, sensed_service
+):
+    before = client.asker("world").ask(timeout=5.0)
+    assert before["mode"] == "sensed"
+    worlds = Inbox(session_factory(), keys.world, schemas.WORLD_MODEL)
+    publisher = client.publisher("pose_set")
+    wait_until(lambda: publisher.matched, what="perception to subscribe pose_set")
+    publisher.put({"x": 10.0, "y": 9.5, "yaw": 1.57})
+    changed = worlds.next(where=lambda m: m["seq"] > before["seq"])
+    assert len(changed["objects"]) > len(before["objects"])
+    pose = client.asker("pose").ask(timeout=5.0)
+    assert (pose["x"], pose["y"], pose["yaw"]) == (10.0, 9.5, 1.57)
+    assert client.asker("world").ask(timeout=5.0)["seq"] == changed["seq"]
+
+
+def test_a_drive_moves_the_robot_along_the_waypoints(session_factory, keys, client, sensed_service):
+    poses = Inbox(session_factory(), keys.pose, schemas.ROBOT_POSE)
+    publisher = client.publisher("drive")
+    wait_until(lambda: publisher.matched, what="perception to subscribe drive")
+    publisher.put({"waypoints": [[10.0, 1.0], [12.0, 1.0]], "speed_mps": 20.0})
+    arrived = poses.next(where=lambda m: abs(m["x"] - 12.0) < 1e-9 and abs(m["y"] - 1.0) < 1e-9)
+    assert arrived["yaw"] == pytest.approx(0.0)
+    assert not sensed_service.perceiver.driving
+    assert client.asker("world").ask(timeout=5.0)["seq"] >= 1
+
+
+def test_malformed_input_is_reported_and_the_service_serves_on(session_factory, keys, client, sensed_service):
+    observer = session_factory()
+    errors = Inbox(observer, keys.error("perception"), schemas.SERVICE_ERROR)
+    raw = observer.declare_publisher(keys.pose_set)
+    wait_until(lambda: raw.matching_status.matching, what="perception to subscribe pose_set")
+    raw.put(codec.encode(schemas.ROBOT_POSE, {"x": 1.0, "y": 2.0}, source="t", validate=False))
+    error = errors.next()
+    assert error["reason"] == "malformed" and error["key"] == keys.pose_set and "yaw" in error["message"]
+    raw.put(b"\x93 not a pose")
+    assert errors.next()["reason"] == "malformed"
+    pose = client.asker("pose").ask(timeout=5.0)
+    assert (pose["x"], pose["y"]) == (10.0, 0.0)
+
+
+def test_a_bad_scene_or_setting_exits_2_naming_it(router_endpoint, keys, tmp_path, capsys):
+    path = tmp_path / "bad.json"
+    path.write_text('{"format": "tbsnav.scene/1", "robot": {"x": 0, "y": 0}, "objects": [{"id": 1}]}')
+    flags = bus_flags(router_endpoint, keys.robot)
+    assert main(["--scene", str(path), *flags]) == 2
+    assert "objects[0].id: expected a non-empty string" in capsys.readouterr().err
+    assert main(["--rate", "-1", *flags]) == 2
+    assert "--rate: expected 0..1000 Hz" in capsys.readouterr().err
+    assert main(["--sensed", "--range-noise", "-0.1", *flags]) == 2
+    assert "range_noise_m" in capsys.readouterr().err
+
+
+def test_the_service_runs_as_a_process_and_stops_on_sigterm(router_endpoint, session_factory, keys, client):
+    process = tbsnav_process(
+        ["perception", "--sensed", "--rate", "5", *bus_flags(router_endpoint, keys.robot)]
+    )
+    try:
+        observer = session_factory()
+        alive = observer.liveliness().declare_subscriber(keys.alive("perception"), history=True)
+        wait_until(alive.try_recv, timeout=30, what="perception to come alive")
+        world = client.asker("world").ask(timeout=5.0)
+        assert world["mode"] == "sensed" and any(o["id"] == "t1" for o in world["objects"])
+    finally:
+        code, _, err = stop_process(process)
+    assert code == 0, err

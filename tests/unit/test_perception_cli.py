@@ -1,0 +1,100 @@
+"""``tbsnav perceive``: the world model of a scene as JSON or a table, and one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from common.scene import default_scene, default_scene_path
+from common.world import world_from_fields
+from services.cli import main
+
+pytestmark = pytest.mark.unit
+
+TWO_VERTICES = json.dumps(
+    {
+        "format": "tbsnav.scene/1",
+        "robot": {"x": 0, "y": 0},
+        "objects": [{"id": "a", "polygon": [[0, 0], [1, 1]]}],
+    }
+)
+
+
+def perceive(capsys, *argv: str) -> tuple[int, str, str]:
+    code = main(["perceive", *argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_json_is_the_oracle_world_of_the_scene(capsys):
+    code, out, _ = perceive(capsys, "--scene", str(default_scene_path()), "--json")
+    assert code == 0
+    document = json.loads(out)
+    assert document["mode"] == "oracle" and document["seq"] == 0
+    assert document["bounds"] == list(default_scene().bounds)
+    scene = default_scene()
+    assert [o["id"] for o in document["objects"]] == [o.id for o in scene.objects]
+    first = document["objects"][0]
+    assert set(first) == {"id", "polygon", "labels"}
+    assert first["labels"] == pytest.approx(dict(scene.objects[0].labels))
+    assert document["robot"] == {"x": scene.robot.x, "y": scene.robot.y, "yaw": scene.robot.yaw}
+    assert world_from_fields(document).ids == [o.id for o in scene.objects]
+
+
+def test_sensed_json_with_sources_and_a_pose(capsys):
+    code, out, _ = perceive(capsys, "--sensed", "--json", "--sources", "--seed", "3", "--pose", "10,9.5,1.57")
+    assert code == 0
+    document = json.loads(out)
+    assert document["mode"] == "sensed"
+    assert document["robot"]["y"] == 9.5
+    sources = {o["id"]: o["source"] for o in document["objects"]}
+    assert sources["13"] == "13"  # terrain as given
+    assert {"t1", "t2"} <= set(sources)
+    # From the grass's south edge two cones up north are in view; from the start car 14 hides them.
+    assert {"1", "2"} <= set(sources.values())
+    _, start, _ = perceive(capsys, "--sensed", "--json", "--sources")
+    assert not {"1", "2", "3"} & {o["source"] for o in json.loads(start)["objects"]}
+
+
+def test_table_lists_every_object_with_its_labels(capsys):
+    code, out, _ = perceive(capsys)
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[0].startswith("world: oracle, seq 0, 18 objects")
+    assert lines[1].split()[:2] == ["id", "centre"]
+    assert any(line.startswith("12 ") and "unknown (uniform)" in line for line in lines)
+    assert any(line.startswith("4 ") and "Building 0.90" in line for line in lines)
+
+
+@pytest.mark.parametrize(
+    ("content", "words"),
+    [
+        (
+            TWO_VERTICES,
+            "objects[0].polygon: fewer than 3 vertices",
+        ),
+        ('{"format": "tbsnav.scene/1", "robot": {"x": 0}}', "robot.y: missing"),
+        ("{nope", "not valid JSON"),
+    ],
+)
+def test_a_bad_scene_exits_2_naming_the_field(capsys, tmp_path, content, words):
+    path = tmp_path / "bad.json"
+    path.write_text(content)
+    code, out, err = perceive(capsys, "--scene", str(path), "--sensed")
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and words in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["--pose", "1,two"], "--pose"),
+        (["--sensed", "--beams", "0"], "beams"),
+        (["--sensor-config", "/nonexistent/s.json"], "cannot read"),
+        (["--scene", "/nonexistent/scene.json"], "cannot read"),
+    ],
+)
+def test_bad_flags_exit_2_with_one_line(capsys, argv, words):
+    code, _, err = perceive(capsys, *argv)
+    assert code == 2 and words in err and err.count("\n") == 1

@@ -26,8 +26,12 @@ __all__ = [
 MAX_PAYLOAD_BYTES = 16 * 1024 * 1024
 """Largest payload decoded; larger ones are refused before unpacking."""
 
-MAX_DEPTH = 32
-"""Deepest nesting of maps and lists accepted in a message."""
+MAX_DEPTH = 160
+"""Deepest nesting of maps and lists accepted in a message.
+
+A Command carries a TBS constraint tree of up to 64 levels (``common.tbs.MAX_CONSTRAINT_DEPTH``),
+two nestings (map and ``args`` list) per level; a chain of 16 "and"s already passes 32.
+"""
 
 ENVELOPE_FIELDS = ("schema", "stamp_ns", "source")
 """The fields every message carries besides its own (C4)."""

@@ -2,11 +2,31 @@
 
 from __future__ import annotations
 
+import argparse
+import json
 from typing import TYPE_CHECKING
+
+from common.tbs import command_to_json, parse, to_text
 
 if TYPE_CHECKING:
     from services.cli import Commands
 
 
+def run_parse(args: argparse.Namespace) -> int:
+    """Print the canonical text of the command, or its C3 JSON form with ``--json``."""
+    command = parse(args.text)
+    print(json.dumps(command_to_json(command)) if args.json else to_text(command))
+    return 0
+
+
 def register(commands: Commands) -> None:
     """Add ``tbsnav parse``."""
+    parser = commands.add(
+        "parse",
+        help="parse a TBS command and print its canonical text (or its AST as JSON)",
+        description="Parse a TBS command (DESIGN.md C3). Exit 2 with the place and what was expected "
+        "when the text is not a command.",
+    )
+    parser.add_argument("text", metavar="TEXT", help='the command, e.g. "navigate covertly to the car"')
+    parser.add_argument("--json", action="store_true", help="print the AST as one JSON object (C3)")
+    parser.set_defaults(run=run_parse)

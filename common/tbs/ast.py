@@ -7,10 +7,12 @@ from dataclasses import dataclass
 from typing import Any, Literal, TypeAlias
 
 from common.labels import canonical_label
+from common.tbs.synonyms import name_text
 
 __all__ = [
     "ACTIONS",
     "GOAL_RELATIONS",
+    "MAX_CONSTRAINT_DEPTH",
     "RELATIONS",
     "SIMPLE_MODES",
     "And",
@@ -22,10 +24,12 @@ __all__ = [
     "Not",
     "Or",
     "PathConstraint",
+    "canonical_name",
     "command_from_json",
     "command_to_json",
     "constraint_from_json",
     "constraint_to_json",
+    "constraint_to_text",
     "leaves",
     "to_text",
 ]
@@ -45,6 +49,9 @@ RELATIONS: tuple[str, ...] = ("left", "right", "behind", "front", "around", "nea
 
 GOAL_RELATIONS: tuple[str, ...] = ("to", *RELATIONS)
 """How a goal is introduced: ``to`` the object, or a spatial relation to it (Fig. 2's <goal>)."""
+
+MAX_CONSTRAINT_DEPTH = 64
+"""Most levels in a constraint tree (a leaf alone is one level), in text and in JSON alike."""
 
 
 class AstError(ValueError):
@@ -178,6 +185,17 @@ def command_to_json(command: Command) -> dict[str, Any]:
     }
 
 
+def canonical_name(name: str) -> str:
+    """The canonical CamelCase label of a name, as :func:`common.labels.canonical_label` but stable.
+
+    ``canonical_label`` is not always idempotent ("a b" → "AB" → "Ab"); a
+    second pass always reaches a fixed point, so that a label read from text
+    or JSON prints and reads back the same. Raises ``ValueError`` for a name
+    with no letters or digits.
+    """
+    return canonical_label(canonical_label(name))
+
+
 def _field(data: Mapping[str, Any], name: str, path: str) -> Any:
     if name not in data:
         raise AstError(f"{path}.{name}" if path else name, "missing")
@@ -188,7 +206,7 @@ def _label(value: Any, path: str) -> str:
     if not isinstance(value, str):
         raise AstError(path, "expected a label name")
     try:
-        return canonical_label(value)
+        return canonical_name(value)
     except ValueError:
         raise AstError(path, f"not a label name: {value!r}") from None
 
@@ -203,8 +221,8 @@ def constraint_from_json(data: Any, path: str = "constraints", depth: int = 0) -
     """Rebuild a constraint tree from its C3 JSON form; raises :class:`AstError` naming the field."""
     if data is None:
         return None
-    if depth > 64:
-        raise AstError(path, "nested deeper than 64 levels")
+    if depth >= MAX_CONSTRAINT_DEPTH:
+        raise AstError(path, f"nested deeper than {MAX_CONSTRAINT_DEPTH} levels")
     if not isinstance(data, Mapping):
         raise AstError(path, "expected an object")
     if "op" in data:
@@ -281,7 +299,7 @@ _RELATION_PHRASES = {
 
 
 def _relation_text(relation: str, label: str) -> str:
-    return f"{_RELATION_PHRASES[relation]} {label}"
+    return f"{_RELATION_PHRASES[relation]} {name_text(label)}"
 
 
 def _constraint_text(constraint: Constraint, parent: int = 0) -> str:
@@ -298,26 +316,43 @@ def _constraint_text(constraint: Constraint, parent: int = 0) -> str:
     return f"({text})" if level < parent else text
 
 
+def constraint_to_text(constraint: Constraint) -> str:
+    """The canonical text of a constraint tree alone, e.g. ``behind Grass or left of Grass and near Tree``."""
+    return _constraint_text(constraint)
+
+
+def _own_constraints(constraint: Constraint | None, marker: str) -> list[str]:
+    if constraint is None:
+        return []
+    return [marker, constraint_to_text(constraint)] if marker else [constraint_to_text(constraint)]
+
+
 def to_text(command: Command) -> str:
     """Return the canonical text of a command; parsing it gives the same ``Command`` back.
 
-    The form is Fig. 2's, with canonical CamelCase labels and parentheses only
-    where precedence (not > and > or, left-associative) needs them, e.g.
+    Fig. 2's order with canonical CamelCase labels (in double quotes when a
+    label would read as a keyword) and parentheses only where precedence (not >
+    and > or, left-associative) needs them, e.g.
     ``navigate covertly around Building to Car left of FireHydrant and near Tree``.
-    (relation phrases as in ``_RELATION_PHRASES``).
+    The constraints of a path landmark, and of a goal given by a relation,
+    follow ``that is``; ``from`` marks a direct object followed by a relation
+    goal; search and observe name a plain goal right after the action
+    (``search for Car near Building``). docs/tbs.md states the rules.
     """
+    goal, path = command.goal, command.path_constraints
     words = [command.action]
     if command.direct_object is not None:
-        words.append(command.direct_object)
+        words.append(name_text(command.direct_object))
+        if command.mode is None and goal.relation != "to":
+            words.append("from")
+    elif command.action != "navigate" and command.mode is None and path is None and goal.relation == "to":
+        prefix = ["for"] if command.action == "search" else []
+        return " ".join([*words, *prefix, name_text(goal.label), *_own_constraints(goal.constraints, "")])
     if command.mode is not None:
         words.append(command.mode)
-    if command.path_constraints is not None:
-        path = command.path_constraints
+    if path is not None:
         words.append(_relation_text(path.relation, path.label))
-        if path.constraints is not None:
-            words.append(_constraint_text(path.constraints))
-    goal = command.goal
+        words += _own_constraints(path.constraints, "that is")
     words.append(_relation_text(goal.relation, goal.label))
-    if goal.constraints is not None:
-        words.append(_constraint_text(goal.constraints))
+    words += _own_constraints(goal.constraints, "" if goal.relation == "to" else "that is")
     return " ".join(words)

@@ -44,13 +44,21 @@ def canonical_label(name: str) -> str:
 
     Words are split on spaces, ``_``, ``-`` and existing CamelCase boundaries,
     each word is capitalised, and a plural ``s`` is dropped as in
-    :func:`label_key`, so ``canonical_label(x).lower() == label_key(x)``::
+    :func:`label_key`, so ``canonical_label(x).lower() == label_key(x)``, and
+    ``canonical_label(canonical_label(x)) == canonical_label(x)``::
 
         >>> canonical_label("traffic cones"), canonical_label("FireHydrant"), canonical_label("GRASS")
         ('TrafficCone', 'FireHydrant', 'Grass')
 
     Raises ``ValueError`` for a name with no letters or digits.
     """
+    once = _camel_once(name)
+    # One pass is not always a fixed point ("a b" → "AB", which reads as one word "Ab"); a
+    # second always is, so a canonical label reads back as itself.
+    return _camel_once(once)
+
+
+def _camel_once(name: str) -> str:
     words = [w for part in _WORD_SPLIT.split(name.strip()) for w in _CAMEL_BOUNDARY.split(part)]
     words = [w for w in words if w]
     if not words or not any(ch.isalnum() for ch in "".join(words)):

@@ -24,7 +24,6 @@ __all__ = [
     "Not",
     "Or",
     "PathConstraint",
-    "canonical_name",
     "command_from_json",
     "command_to_json",
     "constraint_from_json",
@@ -185,17 +184,6 @@ def command_to_json(command: Command) -> dict[str, Any]:
     }
 
 
-def canonical_name(name: str) -> str:
-    """The canonical CamelCase label of a name, as :func:`common.labels.canonical_label` but stable.
-
-    ``canonical_label`` is not always idempotent ("a b" → "AB" → "Ab"); a
-    second pass always reaches a fixed point, so that a label read from text
-    or JSON prints and reads back the same. Raises ``ValueError`` for a name
-    with no letters or digits.
-    """
-    return canonical_label(canonical_label(name))
-
-
 def _field(data: Mapping[str, Any], name: str, path: str) -> Any:
     if name not in data:
         raise AstError(f"{path}.{name}" if path else name, "missing")
@@ -206,7 +194,7 @@ def _label(value: Any, path: str) -> str:
     if not isinstance(value, str):
         raise AstError(path, "expected a label name")
     try:
-        return canonical_name(value)
+        return canonical_label(value)
     except ValueError:
         raise AstError(path, f"not a label name: {value!r}") from None
 

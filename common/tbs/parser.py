@@ -11,6 +11,7 @@ from lark import Lark, Token, Transformer
 from lark.exceptions import UnexpectedInput, UnexpectedToken
 from lark.lexer import Lexer
 
+from common.labels import canonical_label
 from common.tbs.ast import (
     MAX_CONSTRAINT_DEPTH,
     And,
@@ -21,7 +22,6 @@ from common.tbs.ast import (
     Not,
     Or,
     PathConstraint,
-    canonical_name,
 )
 from common.tbs.errors import TbsSyntaxError, describe_expected
 from common.tbs.lexer import tokenize
@@ -148,7 +148,7 @@ class _Build(Transformer):
 
 def _label(token: Token, name: str) -> str:
     try:
-        return canonical_name(name)
+        return canonical_label(name)
     except ValueError:
         # Only a quoted name can lack letters and digits: '""' or '"--"'.
         raise _LabelError(token) from None

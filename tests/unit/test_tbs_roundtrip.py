@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 import schemas
 from common.codec import decode, encode
+from common.labels import canonical_label
 from common.tbs import (
     ACTIONS,
     GOAL_RELATIONS,
@@ -25,7 +26,6 @@ from common.tbs import (
     Not,
     Or,
     PathConstraint,
-    canonical_name,
     command_from_json,
     command_to_json,
     constraint_from_json,
@@ -48,7 +48,7 @@ _WORDS = st.one_of(
 
 def _name(words: list[str]) -> str | None:
     try:
-        return canonical_name(" ".join(words))
+        return canonical_label(" ".join(words))
     except ValueError:
         return None
 

@@ -1,12 +1,282 @@
-"""Subcommands of the planning service."""
+"""Planning's subcommands: ``plan``, ``score-path``, ``demonstrate``, ``train modes``, ``planning``."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.errors import UserError
+from common.pathcost import PathCostQuery
+from common.scene import Pose, Scene, default_scene, default_scene_path, load_scene
+from common.world import World, world_from_scene
+from services.planning.costmap import DEFAULT_RESOLUTION_M, DEFAULT_ROBOT_RADIUS_M, PlanningConfig
+from services.planning.errors import PlanningError
+from services.planning.modes import TERMS
 
 if TYPE_CHECKING:
     from services.cli import Commands
+    from services.planning.planner import PlannedPath, Planner
+
+__all__ = ["plan_command", "register"]
 
 
 def register(commands: Commands) -> None:
-    """Add this service's subcommands to ``tbsnav``."""
+    """Add planning's subcommands to ``tbsnav``."""
+    plan = commands.add(
+        "plan",
+        help="parse, ground and plan a TBS command on a scene (Field D* on the learned cost map)",
+    )
+    _scene_arguments(plan)
+    plan.add_argument("--json", action="store_true", help="print one JSON object (DESIGN.md C3)")
+    plan.add_argument("--png", metavar="OUT.png", type=Path, help="draw scene, cost map, goals and path")
+    plan.add_argument("text", help='the command, e.g. "navigate covertly left of the building to the car"')
+    plan.set_defaults(run=_run_plan)
+
+    score = commands.add(
+        "score-path",
+        help="how well a path fits a navigation term: its cost against the optimal path's",
+    )
+    _scene_arguments(score)
+    score.add_argument("--term", required=True, help=f"one of {', '.join(TERMS)}")
+    score.add_argument("--landmark", metavar="ID", help="the path landmark's id (for a relation term)")
+    score.add_argument("--path", required=True, help="the path as JSON, '[[x, y], ...]' in metres")
+    score.add_argument("--json", action="store_true", help="print one JSON object (DESIGN.md C3)")
+    score.set_defaults(run=_run_score)
+
+    demo = commands.add(
+        "demonstrate",
+        help="draw a path for a navigation term (typed or clicked), see its score, keep it to learn from",
+    )
+    _scene_arguments(demo)
+    demo.add_argument("--term", required=True, help=f"one of {', '.join(TERMS)}")
+    demo.add_argument("--landmark", metavar="ID", help="the path landmark's id (for a relation term)")
+    demo.add_argument(
+        "--path",
+        help="the path as JSON '[[x, y], ...]', or '-' to type 'x y' lines on stdin; "
+        "without it, click on a window when there is a display, else type on stdin",
+    )
+    demo.add_argument("--split", choices=["train", "test"], default="train", help="train (default) or test")
+    demo.add_argument("--note", help="a remark kept with the demonstration")
+    demo.add_argument(
+        "--out",
+        type=Path,
+        help="demonstration file to append to (default: services/planning/demos/human.json)",
+    )
+    demo.add_argument("--dry-run", action="store_true", help="score and draw, but keep nothing")
+    demo.add_argument(
+        "--png", type=Path, default=Path("demonstration.png"), help="picture (default demonstration.png)"
+    )
+    demo.set_defaults(run=_run_demonstrate)
+
+    train = commands.add_training("modes", help="learn the navigation terms from the demonstrations (IOC)")
+    train.add_argument(
+        "--demos", nargs="+", type=Path, help="demonstration files or folders (default: the shipped ones)"
+    )
+    train.add_argument("--terms", nargs="+", choices=TERMS, help="terms to learn (default: all)")
+    train.add_argument("--out", type=Path, help="weights file to write (default: the shipped one)")
+    train.add_argument(
+        "--check", action="store_true", help="write nothing; exit 1 unless the file is reproduced"
+    )
+    train.add_argument("--figures", type=Path, metavar="DIR", help="also draw the pictures (docs/img)")
+    train.add_argument("--table", type=Path, metavar="FILE", help="also write the result table (markdown)")
+    train.set_defaults(run=_run_train)
+
+    commands.add_service("planning", help="run the planning service", main=_service_main)
+
+
+def _service_main(argv: list[str]) -> int:
+    # Imported here so that offline commands never load Zenoh.
+    from services.planning.service import main
+
+    return main(argv)
+
+
+def _scene_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scene", type=Path, help="scene file (default: the embedded default scene)")
+    parser.add_argument(
+        "--resolution", type=float, default=DEFAULT_RESOLUTION_M, help="grid cell in metres (default 0.5)"
+    )
+    parser.add_argument(
+        "--radius",
+        type=float,
+        default=DEFAULT_ROBOT_RADIUS_M,
+        help="clearance from obstacles in metres (default 0.4)",
+    )
+
+
+def _scene(args: argparse.Namespace) -> tuple[Scene, str]:
+    if args.scene is None:
+        return default_scene(), str(default_scene_path())
+    return load_scene(args.scene), str(args.scene)
+
+
+def _planner(args: argparse.Namespace) -> Planner:
+    from services.planning.planner import Planner
+
+    return Planner(PlanningConfig(args.resolution, args.radius))
+
+
+def plan_command(text: str, world: World, pose: Pose, planner: Planner) -> tuple[Any, PlannedPath]:
+    """Parse, ground (with this planner's path costs) and plan a command: (grounding result, path)."""
+    from common.tbs import parse
+    from services.grounding.inference import PathCostUnavailable, ground
+    from services.planning.pathcost import path_costs
+
+    command = parse(text)
+
+    def costs(world: World, pose: Pose, query: PathCostQuery) -> NDArray[np.float64]:
+        try:
+            return path_costs(world, pose, query, planner=planner)
+        except PlanningError as error:
+            raise PathCostUnavailable(str(error)) from None
+
+    result = ground(command, world, pose, path_costs=costs)
+    path_constraint = command.path_constraints
+    path = planner.plan(
+        world,
+        pose,
+        result.goal.id,
+        mode=command.mode,
+        path_relation=None if path_constraint is None else path_constraint.relation,
+        landmark_id=None if result.path_landmark is None else result.path_landmark.id,
+        goal_relation=command.goal.relation,
+    )
+    return result, path
+
+
+def _run_plan(args: argparse.Namespace) -> int:
+    scene, _ = _scene(args)
+    world = world_from_scene(scene)
+    planner = _planner(args)
+    result, path = plan_command(args.text, world, scene.robot, planner)
+    document = {**result.to_c3(args.text), "path": path.summary()}
+    document["path"].update({"terms": list(path.terms), "planner": path.planner})
+    if args.png is not None:
+        from services.planning.figures import plan_picture
+
+        cost_field = planner.cost_field(world, scene.robot.xy, path.terms, path.landmark, scene.robot.yaw)
+        probabilities = {s.id: s.probability for s in result.goal_distribution}
+        plan_picture(
+            world,
+            cost_field,
+            path.waypoints,
+            args.png,
+            probabilities=probabilities,
+            title=f"{args.text}\ngoal {path.goal}, landmark {path.landmark}, {' + '.join(path.terms)}: "
+            f"{path.length_m:.1f} m, cost {path.cost:.1f}",
+        )
+    if args.json:
+        print(json.dumps(document))
+        return 0
+    landmark = "" if path.landmark is None else f", path landmark {path.landmark}"
+    print(args.text)
+    print(f"goal: object {result.goal.id} (p={result.goal.probability:.2f}){landmark}")
+    print(f"terms: {' + '.join(path.terms)}; planner: {path.planner}")
+    print(f"path: {path.length_m:.2f} m, cost {path.cost:.2f}, {len(path.waypoints)} waypoints")
+    print("  " + " ".join(f"({x:.2f}, {y:.2f})" for x, y in path.waypoints))
+    if args.png is not None:
+        print(f"picture: {args.png}")
+    return 0
+
+
+def _run_score(args: argparse.Namespace) -> int:
+    from services.planning.demonstrations import read_path_argument
+    from services.planning.score import score_path
+
+    scene, _ = _scene(args)
+    points = read_path_argument(args.path, sys.stdin)
+    score = score_path(world_from_scene(scene), args.term, points, args.landmark, planner=_planner(args))
+    if args.json:
+        print(json.dumps(score.to_c3()))
+    else:
+        landmark = "" if score.landmark is None else f" (landmark {score.landmark})"
+        print(
+            f"{score.term}{landmark}: cost {score.cost:.3f}, optimal {score.optimal_cost:.3f}, "
+            f"ratio {score.ratio:.3f}"
+        )
+    return 0
+
+
+def _run_demonstrate(args: argparse.Namespace) -> int:
+    from services.planning import demonstrate
+    from services.planning.demonstrations import default_demos_dir, read_path_argument, read_typed_path
+
+    scene, scene_ref = _scene(args)
+    if args.path is not None:
+        points = read_path_argument(args.path, sys.stdin)
+    elif demonstrate.can_click():
+        points = demonstrate.click_path(world_from_scene(scene), args.term)
+    else:
+        print("type waypoints 'x y', one per line, from the start; an empty line ends:", file=sys.stderr)
+        points = read_typed_path(sys.stdin)
+    out = None if args.dry_run else (args.out or default_demos_dir() / "human.json")
+    recorded = demonstrate.record(
+        scene,
+        scene_ref,
+        args.term,
+        points,
+        landmark=args.landmark,
+        split=args.split,
+        note=args.note,
+        out=out,
+        picture=args.png,
+        planner=_planner(args),
+    )
+    score = recorded.score
+    print(f"{score.term}: cost {score.cost:.3f}, optimal {score.optimal_cost:.3f}, ratio {score.ratio:.3f}")
+    if recorded.picture is not None:
+        print(f"picture: {recorded.picture}")
+    if recorded.file is not None:
+        print(f"kept as demonstration {recorded.index} of {recorded.file}")
+    return 0
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    from services.planning.demonstrations import load_demonstrations
+    from services.planning.ioc import TrainingConfig
+    from services.planning.modes import default_weights_path, load_model, model_to_dict
+    from services.planning.training import report_table, train_modes, weights_document, write_weights
+
+    out = args.out or default_weights_path()
+    demos = load_demonstrations(args.demos)
+    config, planning = TrainingConfig(), PlanningConfig()
+    terms = args.terms or list(TERMS)
+    base = load_model(out) if out.exists() else None
+
+    def say(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    say(f"learning {', '.join(terms)} from {len(demos)} demonstrations")
+    model, reports = train_modes(
+        demos, terms=terms, config=config, planning=planning, base=base, progress=say
+    )
+    table = report_table(reports)
+    print(table)
+    if args.table is not None:
+        args.table.parent.mkdir(parents=True, exist_ok=True)
+        args.table.write_text(table + "\n", encoding="utf-8")
+    if args.figures is not None:
+        from services.planning.pictures import term_figures
+
+        for picture in term_figures(args.figures, model, demos):
+            say(f"picture: {picture}")
+    if args.check:
+        if base is None:
+            raise UserError(f"--check: no weights file at {out} to compare with")
+        expected = model_to_dict(base)["terms"]
+        got = weights_document(model, config, planning)["terms"]
+        differing = [t for t in terms if expected.get(t) != got.get(t)]
+        if differing:
+            print(f"weights of {', '.join(differing)} differ from {out}", file=sys.stderr)
+            return 1
+        say(f"reproduced {out} exactly")
+        return 0
+    write_weights(out, model, config, planning)
+    say(f"wrote {out}")
+    return 0

@@ -1,0 +1,125 @@
+"""Planning: the compiled 8-connected search and Field D* beside scikit-image's MCP_Geometric; training."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from skimage.graph import MCP_Geometric
+
+from bench.harness import Measurement, measure, table, write_section
+from services.planning.demonstrations import load_demonstrations
+from services.planning.field_dstar import extract_path, field_dstar, polyline_cost
+from services.planning.search import backtrack, dijkstra8
+from services.planning.training import train_modes
+
+SIZES = (100, 200, 500)
+PAIRS = 100
+
+
+def cost_map(size: int, seed: int = 0) -> np.ndarray:
+    """Costs 1–5 per cell with 10 % blocked cells, the centre free."""
+    rng = np.random.default_rng(seed)
+    costs = rng.uniform(1.0, 5.0, (size, size))
+    costs[rng.random((size, size)) < 0.1] = np.inf
+    costs[size // 2, size // 2] = 1.0
+    return costs
+
+
+def search_rows(size: int) -> tuple[list[Measurement], dict[str, str], float]:
+    """Cost-to-all from the centre by each planner on the same map; and the largest disagreement with MCP."""
+    costs = cost_map(size)
+    source = (size // 2, size // 2)
+    goal = np.zeros(costs.shape, dtype=bool)
+    goal[source] = True
+    repeat = 20 if size < 500 else 8
+    mcp = measure(
+        f"MCP_Geometric {size}²",
+        lambda: MCP_Geometric(costs, fully_connected=True).find_costs([source]),
+        warmup=2,
+        repeat=repeat,
+    )
+    ours = measure(f"dijkstra8 {size}²", lambda: dijkstra8(costs, 1.0, source), warmup=2, repeat=repeat)
+    field = measure(f"Field D* {size}²", lambda: field_dstar(costs, goal), warmup=2, repeat=repeat)
+    theirs, _ = MCP_Geometric(costs, fully_connected=True).find_costs([source])
+    mine = dijkstra8(costs, 1.0, source).cost
+    reachable = np.isfinite(mine)
+    disagreement = float(np.max(np.abs(mine[reachable] - theirs[reachable]) / theirs[reachable].clip(1e-12)))
+    peers = {ours.name: mcp.name, field.name: mcp.name}
+    return [mcp, ours, field], peers, disagreement
+
+
+def path_gain(size: int = 200, pairs: int = PAIRS, seed: int = 1) -> tuple[float, float, float]:
+    """Over random start–goal pairs on open terrain: mean shortening by Field D*, and its worst excess
+    over the straight line, both as fractions, and the mean extraction time (s)."""
+    rng = np.random.default_rng(seed)
+    costs = np.ones((size, size))
+    gains, excess, seconds = [], [], []
+    for _ in range(pairs):
+        start = rng.integers(0, size, 2)
+        goal = rng.integers(0, size, 2)
+        if (start == goal).all():
+            continue
+        goal_cell = np.zeros(costs.shape, dtype=bool)
+        goal_cell[goal[1], goal[0]] = True
+        began = time.perf_counter()
+        path = extract_path(costs, field_dstar(costs, goal_cell), tuple(start + 0.5))
+        seconds.append(time.perf_counter() - began)
+        assert path is not None
+        result = dijkstra8(costs, 1.0, (int(start[1]), int(start[0])))
+        rows, cols = np.divmod(backtrack(result, int(goal[1] * size + goal[0])), size)
+        eight = polyline_cost(costs, np.stack([cols, rows], axis=1) + 0.5)
+        # Field D* stops at the goal cell's nearest corner; finish at its centre as the grid path does.
+        any_angle = polyline_cost(costs, np.vstack([path, goal + 0.5]))
+        straight = math.dist(start, goal)
+        gains.append(1.0 - any_angle / eight)
+        excess.append(any_angle / straight - 1.0)
+    return float(np.mean(gains)), float(np.max(excess)), float(np.median(seconds))
+
+
+def run() -> str:
+    """Measure, write the section of bench/results.md, and return it."""
+    rows: list[Measurement] = []
+    peers: dict[str, str] = {}
+    disagreements = []
+    for size in SIZES:
+        measured, named, disagreement = search_rows(size)
+        rows += measured
+        peers.update(named)
+        disagreements.append(disagreement)
+    gain, excess, extraction = path_gain()
+    demos = load_demonstrations()
+    began = time.perf_counter()
+    train_modes(demos)
+    training = time.perf_counter() - began
+    ratios = {
+        size: (
+            next(m for m in rows if m.name == f"dijkstra8 {size}²").median
+            / next(m for m in rows if m.name == f"MCP_Geometric {size}²").median,
+            next(m for m in rows if m.name == f"Field D* {size}²").median
+            / next(m for m in rows if m.name == f"MCP_Geometric {size}²").median,
+        )
+        for size in SIZES
+    }
+    lines = [
+        "Cost-to-all from the centre of a random cost map (1–5 per cell, 10 % blocked), the same map for",
+        "all; numba's compile time is outside the timing (warm-up; `cache=True` keeps it for later runs).",
+        "",
+        table(rows, peers),
+        "",
+        "| grid | dijkstra8 / MCP | Field D* / MCP |",
+        "|---|---:|---:|",
+        *(f"| {size}² | {a:.2f} | {b:.2f} |" for size, (a, b) in ratios.items()),
+        "",
+        f"- dijkstra8 and MCP_Geometric agree to a relative {max(disagreements):.1e} on every reachable "
+        "cell.",
+        f"- Field D* paths over {PAIRS} random start–goal pairs on open 200² terrain: {100 * gain:.1f} % "
+        f"shorter than 8-connected ones on average, at most {100 * excess:.2f} % longer than the straight "
+        f"line; path extraction plus search median {1e3 * extraction:.1f} ms.",
+        f"- `tbsnav train modes` (all 9 terms, {len(demos)} demonstrations, with evaluation): "
+        f"{training:.1f} s.",
+    ]
+    body = "\n".join(lines)
+    write_section("planning", "Planning: search, Field D*, learning", body)
+    return body

@@ -1,0 +1,242 @@
+"""What blocks the robot: obstacle decisions, per-object distance fields, inflation and goal cells."""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.geometry import point_distance
+from common.labels import TERRAIN_LABELS, label_key
+from common.scene import SceneObject
+from common.world import World
+from services.planning.errors import NoPathError, PlanningError
+from services.planning.grid import Grid, distance_field, grid_for_bounds
+
+__all__ = [
+    "AWAY_DISTANCE_M",
+    "COVER_LABELS",
+    "DEFAULT_RESOLUTION_M",
+    "DEFAULT_ROBOT_RADIUS_M",
+    "FieldCache",
+    "Occupancy",
+    "PlanningConfig",
+    "WorldMaps",
+    "describe",
+    "is_obstacle",
+    "label_probability",
+]
+
+DEFAULT_RESOLUTION_M = 0.5
+"""Side of a grid cell."""
+
+DEFAULT_ROBOT_RADIUS_M = 0.4
+"""Clearance kept from every obstacle (the robot's radius)."""
+
+AWAY_DISTANCE_M = 6.0
+"""How far from its object a goal given as ``away`` from it is reached."""
+
+COVER_LABELS: frozenset[str] = frozenset({"Building", "Wall"})
+"""Objects whose walls give cover (the ``cover`` feature, the covert demonstrations)."""
+
+_OCCUPANCY_CACHE = 64
+
+_TERRAIN_KEYS = frozenset(label_key(name) for name in TERRAIN_LABELS)
+
+
+def label_probability(obj: SceneObject, labels: frozenset[str]) -> float:
+    """P_o of any label in ``labels`` (canonical names)."""
+    keys = {label_key(name) for name in labels}
+    return float(sum(p for name, p in obj.labels.items() if label_key(name) in keys))
+
+
+def is_obstacle(obj: SceneObject) -> bool:
+    """Whether an object blocks the robot: unless it is more likely terrain than not.
+
+    Buildings, cars, walls, cones, hydrants, gas pumps block; so do objects of
+    labels outside both lists (a person, a tree) and unknown objects (no
+    labels), since an unseen thing may be solid. Grass, asphalt and concrete
+    never block.
+    """
+    terrain = sum(p for name, p in obj.labels.items() if label_key(name) in _TERRAIN_KEYS)
+    return terrain <= 0.5
+
+
+def describe(obj: SceneObject) -> str:
+    """``15 (Car)``: an object's id and most likely label, for messages."""
+    return f"{obj.id} ({obj.most_likely_label() or 'unknown'})"
+
+
+@dataclass(frozen=True)
+class PlanningConfig:
+    """The grid resolution and the clearance kept from obstacles, both in metres."""
+
+    resolution: float = DEFAULT_RESOLUTION_M
+    robot_radius: float = DEFAULT_ROBOT_RADIUS_M
+
+    def __post_init__(self) -> None:
+        for name in ("resolution", "robot_radius"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value)):
+                raise PlanningError(f"{name.replace('_', ' ')} must be a number of metres, got {value!r}")
+        if self.resolution <= 0:
+            raise PlanningError(f"resolution must be positive, got {self.resolution!r}")
+        if self.robot_radius < 0:
+            raise PlanningError(f"robot radius must not be negative, got {self.robot_radius!r}")
+
+    @property
+    def block_distance(self) -> float:
+        """A cell is blocked when its centre is nearer than this to an obstacle's footprint.
+
+        Half a cell beyond the radius, so that a path along the cells' edges
+        keeps at least ``robot_radius - 0.21 * resolution`` from every obstacle.
+        """
+        return self.robot_radius + 0.5 * self.resolution
+
+
+class FieldCache:
+    """Distance fields keyed by (grid, polygon), shared across worlds so a new world recomputes only
+    the objects that moved or appeared."""
+
+    def __init__(self, capacity: int = 4096) -> None:
+        self.capacity = capacity
+        self._fields: OrderedDict[tuple[Grid, tuple[tuple[float, float], ...]], NDArray[np.float64]] = (
+            OrderedDict()
+        )
+        self.computed = 0
+
+    def get(self, grid: Grid, polygon: tuple[tuple[float, float], ...]) -> NDArray[np.float64]:
+        """The field of a polygon on a grid, computed once."""
+        key = (grid, polygon)
+        field = self._fields.get(key)
+        if field is None:
+            field = distance_field(grid, polygon)
+            field.flags.writeable = False
+            self.computed += 1
+            self._fields[key] = field
+            while len(self._fields) > self.capacity:
+                self._fields.popitem(last=False)
+        else:
+            self._fields.move_to_end(key)
+        return field
+
+
+@dataclass(frozen=True)
+class Occupancy:
+    """The blocked cells for one start, and each object's blocking distance (0 for terrain)."""
+
+    blocked: NDArray[np.bool_]
+    thresholds: NDArray[np.float64]
+    start: tuple[int, int]
+
+
+class WorldMaps:
+    """One world on the grid: obstacle flags, distance fields and occupancy, each computed once."""
+
+    def __init__(self, world: World, config: PlanningConfig, fields: FieldCache | None = None) -> None:
+        self.world = world
+        self.config = config
+        self.grid = grid_for_bounds(world.bounds, config.resolution)
+        self.objects = world.objects
+        self.index = {obj.id: k for k, obj in enumerate(world.objects)}
+        self.obstacle = np.array([is_obstacle(obj) for obj in world.objects], dtype=bool)
+        self._fields = fields if fields is not None else FieldCache()
+        self._occupancy: dict[tuple[int, int], Occupancy] = {}
+
+    def object_index(self, object_id: str, role: str = "object") -> int:
+        """The index of an object by id; raises :class:`PlanningError` naming it and the known ids."""
+        try:
+            return self.index[object_id]
+        except KeyError:
+            known = ", ".join(sorted(self.index, key=_natural)) or "none"
+            raise PlanningError(f"unknown {role} id {object_id!r} (objects: {known})") from None
+
+    def distance(self, k: int) -> NDArray[np.float64]:
+        """Distance from every cell centre to object ``k``'s footprint (convex envelope)."""
+        return self._fields.get(self.grid, self.objects[k].polygon)
+
+    @cached_property
+    def obstacle_distance(self) -> NDArray[np.float64]:
+        """Distance from every cell centre to the nearest obstacle (``inf`` without obstacles)."""
+        nearest = np.full(self.grid.shape, np.inf)
+        for k in np.flatnonzero(self.obstacle):
+            np.minimum(nearest, self.distance(int(k)), out=nearest)
+        nearest.flags.writeable = False
+        return nearest
+
+    def occupancy(self, start_xy: NDArray[np.float64]) -> Occupancy:
+        """Blocked cells for a robot at ``start_xy``; raises :class:`NoPathError` inside an obstacle.
+
+        A start within an obstacle's inflation margin may leave it: near the
+        start (within the block distance), the cells of that margin no nearer
+        to the obstacle than the start are freed. Farther away the margin holds.
+        """
+        start = self.grid.cell_of(start_xy, "the start")
+        block = self.config.block_distance
+        thresholds = np.where(self.obstacle, block, 0.0)
+        thresholds.flags.writeable = False
+        margins = []
+        for k in np.flatnonzero(self.obstacle):
+            at_start = float(self.distance(int(k))[start])
+            if at_start < block:
+                if point_distance(self.objects[k].polygon, start_xy) <= 0.0:
+                    raise NoPathError(
+                        f"the start ({start_xy[0]:.2f}, {start_xy[1]:.2f}) lies inside obstacle "
+                        f"{describe(self.objects[k])}"
+                    )
+                margins.append((int(k), at_start))
+        cached = self._occupancy.get(start)
+        if cached is not None:
+            return cached
+        if len(self._occupancy) >= _OCCUPANCY_CACHE:
+            self._occupancy.clear()
+        if margins:
+            escape = {k: at_start for k, at_start in margins}
+            xs, ys = self.grid.centres()
+            near_start = np.hypot(xs - start_xy[0], ys - start_xy[1]) <= block + self.grid.resolution
+            blocked = np.zeros(self.grid.shape, dtype=bool)
+            for k in np.flatnonzero(self.obstacle):
+                distance = self.distance(int(k))
+                inflated = distance < block
+                if int(k) in escape:
+                    inflated &= ~(near_start & (distance >= escape[int(k)] - 1e-9))
+                blocked |= inflated
+        else:
+            blocked = self.obstacle_distance < block
+        blocked[start] = False
+        blocked.flags.writeable = False
+        occupancy = Occupancy(blocked, thresholds, start)
+        self._occupancy[start] = occupancy
+        return occupancy
+
+    def reach_cells(self, k: int, occupancy: Occupancy) -> NDArray[np.bool_]:
+        """The free cells from which object ``k`` counts as reached.
+
+        For an obstacle: the ring just outside its inflated footprint. For
+        terrain (which does not block): the cells overlapping its footprint.
+        """
+        distance = self.distance(k)
+        if not self.obstacle[k]:
+            return ~occupancy.blocked & (distance < 0.5 * self.grid.resolution)
+        near = distance < occupancy.thresholds[k] + 1.5 * self.grid.resolution
+        return ~occupancy.blocked & near & ~self.inner_cells(k, occupancy)
+
+    def inner_cells(self, k: int, occupancy: Occupancy) -> NDArray[np.bool_]:
+        """Obstacle ``k``'s inflated footprint, which its reach cells surround (nothing for terrain)."""
+        if not self.obstacle[k]:
+            return np.zeros(self.grid.shape, dtype=bool)
+        return self.distance(k) < occupancy.thresholds[k]
+
+    def away_cells(self, k: int, occupancy: Occupancy) -> NDArray[np.bool_]:
+        """The free cells about :data:`AWAY_DISTANCE_M` from object ``k`` (a goal ``away`` from it)."""
+        distance = self.distance(k)
+        start = occupancy.thresholds[k] + AWAY_DISTANCE_M
+        return ~occupancy.blocked & (distance >= start) & (distance < start + 1.5 * self.grid.resolution)
+
+
+def _natural(object_id: str) -> tuple[int, int | str]:
+    return (0, int(object_id)) if object_id.isdigit() else (1, object_id)

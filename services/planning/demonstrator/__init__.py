@@ -1,0 +1,1 @@
+"""The scripted demonstrator that drew the shipped demonstrations; the planner never imports it."""

@@ -1,0 +1,54 @@
+"""The path costs c_ij of Algorithm 1: one search from the robot per candidate landmark gives every goal."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.pathcost import PathCostQuery
+from common.scene import Pose
+from common.world import World
+from services.planning.errors import PlanningError
+from services.planning.modes import terms_for
+from services.planning.planner import Planner, default_planner
+from services.planning.search import dijkstra8
+
+__all__ = ["path_costs"]
+
+
+def path_costs(
+    world: World, pose: Pose, query: PathCostQuery, *, planner: Planner | None = None
+) -> NDArray[np.float64]:
+    """c_ij: the cost of the optimal path from the robot to goal ``i`` with path landmark ``j``.
+
+    Shape ``query.shape`` (goals × max(1, landmarks)), ``inf`` where no path
+    exists. The cost map is the command's (its mode plus its path relation to
+    landmark ``j``; "quickly" for neither); the goal is reached at its
+    boundary (on the side ``query.goal_relation`` names). One 8-connected
+    search from the robot per landmark prices every goal at once. This is a
+    :data:`common.pathcost.PathCostFn` once bound to a planner (or not: the
+    default planner is used). Raises :class:`PlanningError` for an unknown id,
+    term or relation, and when the robot stands inside an obstacle.
+    """
+    planner = planner or default_planner()
+    terms = terms_for(query.mode, query.path_relation)
+    maps = planner.maps(world)
+    for goal in query.goals:
+        maps.object_index(goal, "goal")
+    for landmark in query.landmarks:
+        maps.object_index(landmark, "path landmark")
+    if not query.goals:
+        raise PlanningError("a path-cost query needs at least one goal")
+    landmarks: tuple[str | None, ...] = query.landmarks if query.path_relation else ()
+    costs = np.full(query.shape, np.inf)
+    for j, landmark in enumerate(landmarks or (None,)):
+        field = planner.cost_field(world, pose.xy, terms, landmark, pose.yaw)
+        reached = dijkstra8(field.planning_costs, field.grid.resolution, field.occupancy.start).cost
+        for i, goal in enumerate(query.goals):
+            cells = planner.goal_region(world, goal, field.occupancy, query.goal_relation, pose).cells
+            if cells.any():
+                costs[i, j] = reached[cells].min()
+    if not query.path_relation and query.landmarks:
+        # Without a path relation the landmark does not change the cost: one column serves all.
+        costs[:, 1:] = costs[:, :1]
+    return costs

@@ -1,0 +1,454 @@
+"""The planner: cost fields of the learned terms over a world, cached, and paths by Field D* to a goal."""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Hashable, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from common.scene import Pose
+from common.tbs.ast import GOAL_RELATIONS
+from common.world import World
+from services.planning.costmap import FieldCache, Occupancy, PlanningConfig, WorldMaps, describe
+from services.planning.errors import NoPathError, PlanningError
+from services.planning.features import (
+    LANDMARK_FEATURES,
+    SIDES,
+    base_features,
+    landmark_features,
+    side_of,
+    view_frame,
+)
+from services.planning.field_dstar import corner_nodes, extract_path, field_dstar, polyline_cost
+from services.planning.grid import Grid
+from services.planning.modes import RELATION_TERMS, ModeModel, load_model, terms_for
+from services.planning.search import backtrack, dijkstra8
+
+__all__ = [
+    "CostField",
+    "GoalRegion",
+    "PlannedPath",
+    "Planner",
+    "default_planner",
+    "heading",
+    "path_length",
+    "plan_path",
+    "simplify",
+]
+
+_WORLD_CACHE = 4
+_LANDMARK_CACHE = 64
+
+
+@dataclass(frozen=True)
+class CostField:
+    """The summed cost per metre of some terms over a world, and the blocked cells for one start.
+
+    ``costs`` is finite everywhere (what a drawn path pays, even through the
+    inflation margin); :attr:`planning_costs` has ``inf`` on blocked cells.
+    """
+
+    grid: Grid
+    costs: NDArray[np.float64]
+    occupancy: Occupancy
+    terms: tuple[str, ...]
+    landmark: str | None
+    features: NDArray[np.float64] = field(repr=False)
+
+    @cached_property
+    def planning_costs(self) -> NDArray[np.float64]:
+        """Costs with ``inf`` on blocked cells: what the planners search."""
+        costs = self.costs.copy()
+        costs[self.occupancy.blocked] = np.inf
+        return costs
+
+    def path_cost(self, points: ArrayLike, *, blocked: bool = True) -> float:
+        """The line integral of the cost along a polyline of world points (``inf`` through a blocked cell)."""
+        costs = self.planning_costs if blocked else self.costs
+        return polyline_cost(costs, self.grid.to_grid(points)) * self.grid.resolution
+
+
+@dataclass(frozen=True)
+class GoalRegion:
+    """Where a path may end: ``cells`` for the 8-connected search, ``nodes`` (cell corners) for Field D*.
+
+    For an object, ``nodes`` lie on the border of its inflated footprint and
+    ``cells`` are the free cells touching them; for a point, ``end`` is the point.
+    """
+
+    cells: NDArray[np.bool_]
+    nodes: NDArray[np.bool_]
+    end: NDArray[np.float64] | None = None
+
+
+@dataclass(frozen=True)
+class PlannedPath:
+    """A planned path: waypoints in metres, its length and its cost under the terms' cost map."""
+
+    waypoints: tuple[tuple[float, float], ...]
+    length_m: float
+    cost: float
+    terms: tuple[str, ...]
+    goal: str | None
+    landmark: str | None
+    planner: str
+    grid_cost: float
+
+    def summary(self) -> dict[str, Any]:
+        """The C3 ``path`` object: waypoints, length_m, cost."""
+        return {
+            "waypoints": [[round(x, 3), round(y, 3)] for x, y in self.waypoints],
+            "length_m": round(self.length_m, 3),
+            "cost": round(self.cost, 3),
+        }
+
+
+def heading(points: ArrayLike) -> float:
+    """The direction of a path's first step, as a yaw (0 for a path that does not move)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    moves = np.diff(pts, axis=0)
+    moving = np.flatnonzero(np.hypot(*moves.T) > 1e-9)
+    if len(moving) == 0:
+        return 0.0
+    dx, dy = moves[moving[0]]
+    return math.atan2(dy, dx)
+
+
+def path_length(points: ArrayLike) -> float:
+    """Length of a polyline in metres."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
+
+
+def simplify(points: NDArray[np.float64], tolerance: float = 1e-7) -> NDArray[np.float64]:
+    """Drop repeated points and points in the middle of a straight run (the path stays the same)."""
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) < 3:
+        return pts
+    kept = [pts[0]]
+    for point in pts[1:-1]:
+        if np.hypot(*(point - kept[-1])) > tolerance:
+            kept.append(point)
+    if len(kept) > 1 and np.hypot(*(pts[-1] - kept[-1])) <= tolerance:
+        kept.pop()
+    kept.append(pts[-1])
+    pts = np.asarray(kept)
+    if len(pts) < 3:
+        return pts
+    before, after = pts[1:-1] - pts[:-2], pts[2:] - pts[1:-1]
+    cross = before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]
+    dot = (before * after).sum(axis=1)
+    scale = np.hypot(*before.T) * np.hypot(*after.T)
+    straight = (np.abs(cross) <= tolerance * scale) & (dot > 0)
+    return pts[np.concatenate([[True], ~straight, [True]])]
+
+
+def _world_key(world: World) -> Hashable:
+    return (
+        world.bounds,
+        tuple((o.id, o.polygon, tuple(sorted(o.labels.items()))) for o in world.objects),
+    )
+
+
+class _WorldEntry:
+    def __init__(self, maps: WorldMaps) -> None:
+        self.maps = maps
+        self.base: NDArray[np.float64] | None = None
+        self.landmarks: OrderedDict[Hashable, NDArray[np.float64]] = OrderedDict()
+
+
+class Planner:
+    """Plans on worlds with the learned terms, keeping per-world maps and feature stacks.
+
+    A new world that differs from a cached one only in some objects recomputes
+    only those objects' distance fields (shared :class:`FieldCache`), then the
+    world's combined features; the searches themselves run afresh each time.
+    """
+
+    def __init__(
+        self,
+        config: PlanningConfig | None = None,
+        model: ModeModel | None = None,
+        weights_path: str | Path | None = None,
+    ) -> None:
+        self.config = config or PlanningConfig()
+        self._model = model
+        self._weights_path = weights_path
+        self.fields = FieldCache()
+        self._worlds: OrderedDict[Hashable, _WorldEntry] = OrderedDict()
+
+    @property
+    def model(self) -> ModeModel:
+        """The term weights: those given, else the shipped file (re-read when it changes)."""
+        return self._model if self._model is not None else load_model(self._weights_path)
+
+    def _entry(self, world: World) -> _WorldEntry:
+        key = _world_key(world)
+        entry = self._worlds.get(key)
+        if entry is None:
+            entry = _WorldEntry(WorldMaps(world, self.config, self.fields))
+            self._worlds[key] = entry
+            while len(self._worlds) > _WORLD_CACHE:
+                self._worlds.popitem(last=False)
+        else:
+            self._worlds.move_to_end(key)
+        return entry
+
+    def maps(self, world: World) -> WorldMaps:
+        """The world's grid, obstacles and distance fields."""
+        return self._entry(world).maps
+
+    def features(
+        self, world: World, landmark_id: str | None, viewpoint: ArrayLike, yaw: float = 0.0
+    ) -> NDArray[np.float64]:
+        """The full feature stack ``(F, H, W)``; landmark features are 0 without a landmark."""
+        entry = self._entry(world)
+        maps = entry.maps
+        if entry.base is None:
+            entry.base = base_features(maps)
+            entry.base.flags.writeable = False
+        if landmark_id is None:
+            landmark = np.zeros((len(LANDMARK_FEATURES), *maps.grid.shape))
+        else:
+            k = maps.object_index(landmark_id, "path landmark")
+            xy = np.asarray(viewpoint, dtype=np.float64).reshape(2)
+            key = (landmark_id, round(float(xy[0]), 3), round(float(xy[1]), 3), round(float(yaw), 3))
+            cached = entry.landmarks.get(key)
+            if cached is None:
+                cached = landmark_features(maps, k, view_frame(maps.objects[k], xy, yaw))
+                entry.landmarks[key] = cached
+                while len(entry.landmarks) > _LANDMARK_CACHE:
+                    entry.landmarks.popitem(last=False)
+            landmark = cached
+        return np.concatenate([entry.base, landmark])
+
+    def cost_field(
+        self,
+        world: World,
+        start: ArrayLike,
+        terms: Sequence[str],
+        landmark_id: str | None = None,
+        yaw: float = 0.0,
+    ) -> CostField:
+        """The summed cost map of ``terms`` for a robot at ``start`` (the viewpoint of the sides)."""
+        terms = tuple(terms)
+        needs_landmark = [t for t in terms if t in RELATION_TERMS]
+        if needs_landmark and landmark_id is None:
+            raise PlanningError(f"the term {needs_landmark[0]!r} needs a path landmark")
+        xy = np.asarray(start, dtype=np.float64).reshape(2)
+        maps = self.maps(world)
+        occupancy = maps.occupancy(xy)
+        features = self.features(world, landmark_id, xy, yaw)
+        model = self.model
+        costs = sum(model.cost(term, features) for term in terms)
+        return CostField(maps.grid, np.asarray(costs), occupancy, terms, landmark_id, features)
+
+    def goal_region(
+        self, world: World, goal_id: str, occupancy: Occupancy, relation: str = "to", pose: Pose | None = None
+    ) -> GoalRegion:
+        """Where a goal object counts as reached: at its boundary, on the side ``relation`` names.
+
+        ``to`` and ``near`` reach it anywhere around; ``left``, ``right``,
+        ``front`` and ``behind`` on that side as seen from ``pose``; ``away``
+        about :data:`~services.planning.costmap.AWAY_DISTANCE_M` from it.
+        """
+        if relation not in GOAL_RELATIONS:
+            raise PlanningError(
+                f"unknown goal relation {relation!r} (relations: {', '.join(GOAL_RELATIONS)})"
+            )
+        maps = self.maps(world)
+        k = maps.object_index(goal_id, "goal")
+        if relation == "around":
+            raise PlanningError(
+                "a goal 'around' an object is not supported; say 'navigate around the X to the Y' instead"
+            )
+        if relation == "away":
+            cells = maps.away_cells(k, occupancy)
+            return GoalRegion(cells, corner_nodes(cells))
+        cells = maps.reach_cells(k, occupancy)
+        inner = maps.inner_cells(k, occupancy)
+        nodes = corner_nodes(cells) & corner_nodes(inner)
+        if relation in SIDES:
+            where = pose if pose is not None else Pose(*maps.grid.cell_centre(*occupancy.start))
+            frame = view_frame(maps.objects[k], where.xy, where.yaw)
+            xs, ys = maps.grid.centres()
+            cells = cells & (side_of(frame, xs, ys) == SIDES.index(relation))
+            grid = maps.grid
+            node_x = grid.origin[0] + np.arange(grid.width + 1) * grid.resolution
+            node_y = grid.origin[1] + np.arange(grid.height + 1) * grid.resolution
+            node_xs, node_ys = np.meshgrid(node_x, node_y)
+            nodes &= corner_nodes(cells) & (side_of(frame, node_xs, node_ys) == SIDES.index(relation))
+        elif inner[occupancy.start]:
+            # The robot already stands within the goal's margin: it is there.
+            cells = cells.copy()
+            cells[occupancy.start] = True
+            start_corners = np.zeros(cells.shape, dtype=bool)
+            start_corners[occupancy.start] = True
+            nodes |= corner_nodes(start_corners)
+        if not nodes.any():
+            return GoalRegion(cells, corner_nodes(cells))
+        touching = nodes[:-1, :-1] | nodes[1:, :-1] | nodes[:-1, 1:] | nodes[1:, 1:]
+        return GoalRegion(cells & touching, nodes)
+
+    def plan(
+        self,
+        world: World,
+        pose: Pose,
+        goal_id: str,
+        *,
+        mode: str | None = None,
+        path_relation: str | None = None,
+        landmark_id: str | None = None,
+        goal_relation: str = "to",
+    ) -> PlannedPath:
+        """The path from the robot to a goal object under the command's terms (see :func:`plan_path`)."""
+        terms = terms_for(mode, path_relation)
+        if path_relation is None:
+            landmark_id = None
+        cost_field = self.cost_field(world, pose.xy, terms, landmark_id, pose.yaw)
+        maps = self.maps(world)
+        goal = maps.objects[maps.object_index(goal_id, "goal")]
+        region = self.goal_region(world, goal_id, cost_field.occupancy, goal_relation, pose)
+        where = f"no path to goal {describe(goal)}"
+        if goal_relation != "to":
+            where += f" ({goal_relation} it)"
+        if not region.cells.any():
+            raise NoPathError(
+                f"{where}: every cell where it would be reached is blocked or off the map", goal_id
+            )
+        return _plan(
+            cost_field=cost_field,
+            costs=cost_field.planning_costs,
+            start_xy=pose.xy,
+            region=region,
+            goal_id=goal_id,
+            where=where,
+        )
+
+    def plan_between(self, cost_field: CostField, start: ArrayLike, end: ArrayLike) -> PlannedPath:
+        """The optimal path between two points under a cost field (ends exactly at ``end``)."""
+        grid = cost_field.grid
+        end_xy = np.asarray(end, dtype=np.float64).reshape(2)
+        end_cell = grid.cell_of(end_xy, "the end")
+        cells = np.zeros(grid.shape, dtype=bool)
+        cells[end_cell] = True
+        region = GoalRegion(cells, corner_nodes(cells), end_xy)
+        costs = cost_field.planning_costs
+        if not np.isfinite(costs[end_cell]):
+            # The end may lie in the inflation margin (a drawn path's end): let it be entered.
+            costs = costs.copy()
+            costs[end_cell] = cost_field.costs[end_cell]
+        where = f"no path to ({end_xy[0]:.2f}, {end_xy[1]:.2f})"
+        start_xy = np.asarray(start, dtype=np.float64).reshape(2)
+        return _plan(
+            cost_field=cost_field, costs=costs, start_xy=start_xy, region=region, goal_id=None, where=where
+        )
+
+
+def _plan(
+    *,
+    cost_field: CostField,
+    costs: NDArray[np.float64],
+    start_xy: NDArray[np.float64],
+    region: GoalRegion,
+    goal_id: str | None,
+    where: str,
+) -> PlannedPath:
+    grid = cost_field.grid
+    start = cost_field.occupancy.start
+    search = dijkstra8(costs, grid.resolution, start)
+    reached = np.where(region.cells, search.cost, np.inf)
+    best = int(np.argmin(reached))
+    if not math.isfinite(reached.ravel()[best]):
+        raise NoPathError(
+            f"{where} from ({start_xy[0]:.2f}, {start_xy[1]:.2f}): it is cut off by obstacles", goal_id
+        )
+    rows, cols = np.divmod(backtrack(search, best), grid.width)
+    centres = grid.origin + (np.stack([cols, rows], axis=1) + 0.5) * grid.resolution
+    tail = [region.end] if region.end is not None else [_nearest_node(grid, region.nodes, rows[-1], cols[-1])]
+    candidates = [("dijkstra8", np.vstack([start_xy, *centres, *tail]))]
+    if region.end is not None:
+        # Between two points the straight segment wins whenever nothing dearer lies across it.
+        candidates.append(("straight", np.vstack([start_xy, region.end])))
+    g = field_dstar(costs, region.nodes)
+    any_angle = extract_path(costs, g, tuple(grid.to_grid(start_xy)[0]))
+    if any_angle is not None:
+        end = [region.end] if region.end is not None else []
+        candidates.append(("field_dstar", np.vstack([grid.to_world(any_angle), *end])))
+    scored = []
+    for name, points in candidates:
+        simple = simplify(points)
+        cost = polyline_cost(costs, grid.to_grid(simple)) * grid.resolution
+        full = polyline_cost(costs, grid.to_grid(points)) * grid.resolution
+        if not cost <= full * (1 + 1e-9):
+            simple, cost = points, full
+        scored.append((cost, name, simple))
+    grid_cost = scored[0][0]
+    cost, name, points = min(scored, key=lambda item: item[0])
+    return PlannedPath(
+        waypoints=tuple((float(x), float(y)) for x, y in points),
+        length_m=path_length(points),
+        cost=float(cost),
+        terms=cost_field.terms,
+        goal=goal_id,
+        landmark=cost_field.landmark,
+        planner=name,
+        grid_cost=float(grid_cost),
+    )
+
+
+def _nearest_node(grid: Grid, nodes: NDArray[np.bool_], row: int, col: int) -> NDArray[np.float64]:
+    """A goal node at a corner of the cell (all four are equally near its centre), else the centre."""
+    for dr, dc in ((0, 0), (0, 1), (1, 0), (1, 1)):
+        if nodes[row + dr, col + dc]:
+            return grid.to_world([[col + dc, row + dr]])[0]
+    return grid.cell_centre(row, col)
+
+
+_DEFAULT: Planner | None = None
+
+
+def default_planner() -> Planner:
+    """The process-wide planner with the default configuration and the shipped weights."""
+    global _DEFAULT  # noqa: PLW0603 - one cache per process, built on first use
+    if _DEFAULT is None:
+        _DEFAULT = Planner()
+    return _DEFAULT
+
+
+def plan_path(
+    world: World,
+    pose: Pose,
+    goal_id: str,
+    *,
+    mode: str | None = None,
+    path_relation: str | None = None,
+    landmark_id: str | None = None,
+    goal_relation: str = "to",
+    planner: Planner | None = None,
+) -> PlannedPath:
+    """Plan the executed path from the robot to a goal object (Eq. 1, then Field D*).
+
+    The cost map is the sum of the command's terms (its simple mode and its path
+    relation to ``landmark_id``; "quickly" when it has neither). The goal is
+    reached at its boundary (or on the side of it that ``goal_relation`` names).
+    Field D*'s path is kept unless the 8-connected optimum is cheaper on the same
+    continuous cost field. Raises :class:`NoPathError` naming the goal when no
+    path exists, :class:`PlanningError` for unknown ids or terms.
+    """
+    return (planner or default_planner()).plan(
+        world,
+        pose,
+        goal_id,
+        mode=mode,
+        path_relation=path_relation,
+        landmark_id=landmark_id,
+        goal_relation=goal_relation,
+    )

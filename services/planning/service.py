@@ -1,0 +1,241 @@
+"""The planning service: the planner core on the bus (plans, path costs, cost maps, replanning)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Self
+
+import numpy as np
+import zenoh
+
+from common.bus import QueryFailed, ReplyError, Responder, Service, service_main
+from common.codec import Message
+from common.keys import Keys
+from common.pathcost import costs_to_fields, query_from_fields
+from common.scene import Pose
+from common.tbs.ast import AstError, command_from_json
+from common.world import World, WorldError, pose_from_fields, world_from_fields
+from services.planning.costmap import DEFAULT_RESOLUTION_M, DEFAULT_ROBOT_RADIUS_M, PlanningConfig
+from services.planning.errors import NoPathError, PlanningError
+from services.planning.modes import load_model, terms_for
+from services.planning.pathcost import path_costs
+from services.planning.planner import PlannedPath, Planner
+
+__all__ = ["ActivePlan", "PlanningService", "main"]
+
+START_QUERY_TIMEOUT_S = 1.0
+"""How long the service waits at start for perception's latest world and pose."""
+
+
+@dataclass(frozen=True)
+class ActivePlan:
+    """The command being executed, kept to replan it when the world changes."""
+
+    command_id: str
+    goal: str
+    landmark: str | None
+    mode: str | None
+    path_relation: str | None
+    goal_relation: str
+    world_seq: int
+
+
+class PlanningService(Service):
+    """Planning: plans each grounding, answers path costs and cost maps, replans when the world changes."""
+
+    name = "planning"
+    start_timeout_s = START_QUERY_TIMEOUT_S
+
+    def __init__(self, session: zenoh.Session, keys: Keys, planner: Planner | None = None) -> None:
+        super().__init__(session, keys)
+        self.planner = planner or Planner()
+        self.world: World | None = None
+        self.pose: Pose | None = None
+        self.active: ActivePlan | None = None
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        """Grid resolution, robot radius and the weights file."""
+        parser.add_argument(
+            "--resolution", type=float, default=DEFAULT_RESOLUTION_M, help="grid cell, metres"
+        )
+        parser.add_argument(
+            "--radius", type=float, default=DEFAULT_ROBOT_RADIUS_M, help="clearance from obstacles, metres"
+        )
+        parser.add_argument("--weights", type=Path, help="term weights file (default: the shipped one)")
+
+    @classmethod
+    def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:
+        """The service with the planner the flags describe; a bad value is a ``ValueError`` (exit 2)."""
+        config = PlanningConfig(args.resolution, args.radius)
+        if args.weights is not None:
+            load_model(args.weights)
+        return cls(session, keys, Planner(config, weights_path=args.weights))
+
+    def declare(self) -> None:
+        """Plan publisher; grounding, world and pose subscriptions; path-cost and cost-map answers."""
+        self.plans = self.publisher("plan")
+        self.subscribe("grounding", self.on_grounding)
+        self.subscribe("world", self.on_world)
+        self.subscribe("pose", self.on_pose)
+        self.answer("path_cost", self.on_path_cost)
+        self.answer("costmap", self.on_costmap)
+        self._ask_world = self.asker("world")
+        self._ask_pose = self.asker("pose")
+
+    def on_start(self) -> None:
+        """Fetch perception's latest world and pose; go on without them if it is not up yet."""
+        for asker, handler in ((self._ask_world, self.on_world), (self._ask_pose, self.on_pose)):
+            try:
+                handler(asker.ask(timeout=self.start_timeout_s))
+            except QueryFailed as error:
+                self.log.info("no answer at start from %s (%s); waiting for it", asker.key, error.reason)
+
+    # -- inputs --
+    def on_world(self, message: Message) -> None:
+        """A new world: keep it, and replan the active plan if the world changed."""
+        try:
+            world = world_from_fields(message.fields)
+        except WorldError as error:
+            self.report("malformed", f"world model: {error}", key=self.keys.world)
+            return
+        changed = self.world is None or world.seq != self.world.seq
+        self.world = world
+        if changed and self.active is not None and self.active.world_seq != world.seq:
+            self._replan(self.active)
+
+    def on_pose(self, message: Message) -> None:
+        """The robot's latest pose."""
+        self.pose = pose_from_fields(message.fields)
+
+    def on_grounding(self, message: Message) -> None:
+        """Plan the grounded command: to its goal, with its mode and path relation to its landmark."""
+        fields = message.fields
+        command_id = fields["command_id"]
+        try:
+            command = command_from_json(fields["command"])
+        except AstError as error:
+            self.report("malformed", f"grounding's command: {error}", command_id=command_id)
+            return
+        if self.world is None:
+            self.report("no_world", "no world model yet; is perception running?", command_id=command_id)
+            return
+        path = command.path_constraints
+        landmark = fields.get("path_landmark")
+        active = ActivePlan(
+            command_id=command_id,
+            goal=fields["goal"]["id"],
+            landmark=None if landmark is None or path is None else landmark["id"],
+            mode=command.mode,
+            path_relation=None if path is None else path.relation,
+            goal_relation=command.goal.relation,
+            world_seq=self.world.seq,
+        )
+        # Planned from where the command was grounded; later replans start from the latest pose.
+        grounded_at = pose_from_fields(fields["pose"])
+        if self.pose is None:
+            self.pose = grounded_at
+        self._plan(active, grounded_at)
+
+    # -- planning --
+    def _plan(self, active: ActivePlan, pose: Pose) -> None:
+        world = self.world
+        assert world is not None
+        try:
+            path = self.planner.plan(
+                world,
+                pose,
+                active.goal,
+                mode=active.mode,
+                path_relation=active.path_relation,
+                landmark_id=active.landmark,
+                goal_relation=active.goal_relation,
+            )
+        except NoPathError as error:
+            self.active = None
+            self.report("no_path", str(error), command_id=active.command_id)
+            return
+        except PlanningError as error:
+            self.active = None
+            self.report("unsupported", str(error), command_id=active.command_id)
+            return
+        replanned = self.active is not None and self.active.command_id == active.command_id
+        self.active = replace(active, world_seq=world.seq)
+        self.stats["plans"] += 1
+        self.plans.put({**_plan_fields(path, active, world.seq), "replanned": replanned})
+
+    def _replan(self, active: ActivePlan) -> None:
+        if self.pose is None:
+            return
+        self.stats["replans"] += 1
+        self._plan(active, self.pose)
+
+    # -- queries --
+    def _world_or_fail(self) -> World:
+        if self.world is None:
+            raise ReplyError("no_world", "planning has no world model yet; is perception running?")
+        return self.world
+
+    def on_path_cost(self, request: Message | None, responder: Responder) -> Mapping[str, Any]:
+        """c_ij for the request's goals and landmarks, from the request's pose."""
+        assert request is not None
+        world = self._world_or_fail()
+        query = query_from_fields(request.fields)
+        try:
+            costs = path_costs(world, pose_from_fields(request["pose"]), query, planner=self.planner)
+        except PlanningError as error:
+            raise ReplyError("unsupported", str(error)) from None
+        return {"request_id": request["request_id"], "costs": costs_to_fields(costs), "world_seq": world.seq}
+
+    def on_costmap(self, request: Message | None, responder: Responder) -> Mapping[str, Any]:
+        """The cost map of a mode and path relation (to a landmark) for the robot's current pose."""
+        assert request is not None
+        world = self._world_or_fail()
+        pose = self.pose or Pose(*np.mean(np.reshape(world.bounds, (2, 2)), axis=0))
+        try:
+            terms = terms_for(request["mode"], request["path_relation"])
+            landmark = request["landmark"] if request["path_relation"] else None
+            field = self.planner.cost_field(world, pose.xy, terms, landmark, pose.yaw)
+        except PlanningError as error:
+            raise ReplyError("unsupported", str(error)) from None
+        costs = np.round(field.costs.ravel(), 4).astype(object)
+        costs[field.occupancy.blocked.ravel()] = None
+        return {
+            "request_id": request["request_id"],
+            "origin": list(field.grid.origin),
+            "resolution": field.grid.resolution,
+            "width": field.grid.width,
+            "height": field.grid.height,
+            "costs": costs.tolist(),
+            "terms": list(terms),
+        }
+
+
+def _plan_fields(path: PlannedPath, active: ActivePlan, world_seq: int) -> dict[str, Any]:
+    summary = path.summary()
+    return {
+        "command_id": active.command_id,
+        "goal": active.goal,
+        "path_landmark": active.landmark,
+        "mode": active.mode,
+        "terms": list(path.terms),
+        "waypoints": summary["waypoints"],
+        "length_m": summary["length_m"],
+        "cost": summary["cost"] if math.isfinite(summary["cost"]) else 0.0,
+        "planner": path.planner,
+        "world_seq": world_seq,
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``tbsnav planning [flags]``."""
+    return service_main(PlanningService, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

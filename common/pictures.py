@@ -1,111 +1,124 @@
-"""Pictures of a world: numbered objects coloured by label, goal probabilities, paths, cost maps."""
+"""Pictures of a world (matplotlib, off-screen): objects by label with their ids, the robot, paths."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.patches import Polygon as PolygonPatch
+from numpy.typing import ArrayLike
 
 from common.geometry import centroid
+from common.labels import TERRAIN_LABELS, label_key
 from common.scene import Pose
 from common.world import World
 
-__all__ = ["LABEL_COLOURS", "draw_world", "new_figure", "save_figure"]
+__all__ = ["LABEL_COLOURS", "draw_path", "draw_robot", "draw_world", "new_figure", "save"]
 
-LABEL_COLOURS: dict[str | None, str] = {
-    "Building": "#d62728",
-    "Car": "#1f77b4",
-    "TrafficCone": "#ff7f0e",
-    "TrafficBarrel": "#ff7f0e",
-    "FireHydrant": "#e377c2",
-    "Grass": "#2ca02c",
-    "Asphalt": "#7f7f7f",
-    "Concrete": "#c5b0a0",
-    "Wall": "#8c564b",
-    "GasPump": "#bcbd22",
-    "Person": "#17becf",
-    None: "#9467bd",
+LABEL_COLOURS: dict[str, str] = {
+    "building": "#c0392b",
+    "wall": "#922b21",
+    "car": "#e377c2",
+    "trafficcone": "#f39c12",
+    "trafficbarrel": "#f39c12",
+    "firehydrant": "#f1c40f",
+    "gaspump": "#8e44ad",
+    "person": "#17becf",
+    "grass": "#7fbf7b",
+    "asphalt": "#7f7f7f",
+    "concrete": "#c7c7c7",
 }
-"""Fill colour of an object by its most likely label (``None``: unknown)."""
+"""Fill colour by the label key (``common.labels.label_key``) of an object's most likely label."""
+
+UNKNOWN_COLOUR = "#bbbbbb"
+"""Fill colour of an object without labels or with a label not in :data:`LABEL_COLOURS`."""
+
+_TERRAIN_KEYS = {label_key(name) for name in TERRAIN_LABELS}
 
 
-def new_figure(size: float = 7.0) -> tuple[Figure, Axes]:
-    """A square figure with one axis; pyplot is never used, so no display or global state is involved."""
-    figure = Figure(figsize=(size, size))
-    return figure, figure.subplots()
+def new_figure(columns: int = 1, size: float = 5.0, rows: int = 1) -> tuple[Figure, list[Axes]]:
+    """A figure of ``rows`` × ``columns`` square panels, drawn off-screen (no pyplot, no display)."""
+    figure = Figure(figsize=(size * columns, size * rows), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = [figure.add_subplot(rows, columns, i + 1) for i in range(rows * columns)]
+    for ax in axes:
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+    return figure, axes
 
 
 def draw_world(
-    axes: Axes,
+    ax: Axes,
     world: World,
-    pose: Pose | None = None,
     *,
     probabilities: Mapping[str, float] | None = None,
-    path: Sequence[Sequence[float]] | None = None,
     highlight: Sequence[str] = (),
-    costmap: tuple[np.ndarray, tuple[float, float, float, float]] | None = None,
-    title: str | None = None,
+    labels: bool = True,
 ) -> None:
-    """Draw objects with their ids, the robot, and optionally goal probabilities, a path and a cost map.
+    """Objects as filled polygons by most likely label, with their ids; probabilities as blue outlines.
 
-    ``probabilities`` maps object ids to probabilities, shown as the label
-    ``id: p`` and an outline whose width grows with p. ``costmap`` is an array
-    (rows from ``ymin`` up) and its extent ``(xmin, xmax, ymin, ymax)``;
-    infinite cells (obstacles) are left blank.
+    ``probabilities`` (object id → p, e.g. a goal distribution) adds ``p``
+    under the id and an outline whose width grows with p; ``highlight`` draws
+    those objects' edges bold (e.g. the path landmark).
     """
-    if costmap is not None:
-        values, extent = costmap
-        shown = np.where(np.isfinite(values), values, np.nan)
-        image = axes.imshow(shown, origin="lower", extent=extent, cmap="viridis", alpha=0.75, zorder=0)
-        axes.figure.colorbar(image, ax=axes, fraction=0.046, pad=0.04, label="cost per metre")
     for obj in world.objects:
-        points = obj.points
-        colour = LABEL_COLOURS.get(obj.most_likely_label(), LABEL_COLOURS[None])
-        axes.fill(points[:, 0], points[:, 1], color=colour, alpha=0.45, zorder=1)
-        p = (probabilities or {}).get(obj.id)
-        width = 0.8 + 4.0 * p if p is not None else 0.8
-        edge = "black" if obj.id in highlight or (p is not None and p >= 0.05) else colour
-        closed = np.vstack([points, points[:1]])
-        axes.plot(closed[:, 0], closed[:, 1], color=edge, linewidth=width, zorder=2)
-        x, y = centroid(points)
-        text = obj.id if p is None else f"{obj.id}: {p:.2f}"
-        axes.text(
-            x, y, text, ha="center", va="center", fontsize=8, zorder=4, fontweight="bold" if p else None
+        label = obj.most_likely_label()
+        key = label_key(label) if label else ""
+        terrain = key in _TERRAIN_KEYS
+        patch = PolygonPatch(
+            obj.points,
+            closed=True,
+            facecolor=LABEL_COLOURS.get(key, UNKNOWN_COLOUR),
+            edgecolor="black" if obj.id in highlight else "#333333",
+            linewidth=2.5 if obj.id in highlight else 0.6,
+            alpha=0.35 if terrain else 0.9,
+            zorder=1 if terrain else 3,
         )
-    if path is not None and len(path) > 0:
-        line = np.asarray(path, dtype=float)
-        axes.plot(line[:, 0], line[:, 1], color="black", linewidth=2.0, zorder=3)
-        axes.plot(*line[-1], marker="*", color="gold", markersize=14, markeredgecolor="black", zorder=5)
-    if pose is not None:
-        axes.plot(pose.x, pose.y, marker="o", color="black", markersize=8, zorder=5)
-        axes.arrow(
-            pose.x,
-            pose.y,
-            1.5 * np.cos(pose.yaw),
-            1.5 * np.sin(pose.yaw),
-            width=0.15,
-            color="black",
-            zorder=5,
-        )
+        ax.add_patch(patch)
+        if labels:
+            cx, cy = centroid(obj.points)
+            text = obj.id
+            if probabilities and probabilities.get(obj.id, 0.0) >= 0.005:
+                text += f"\n{probabilities[obj.id]:.2f}"
+            ax.text(cx, cy, text, ha="center", va="center", fontsize=7, zorder=6)
+    if probabilities:
+        for obj in world.objects:
+            p = probabilities.get(obj.id, 0.0)
+            if p >= 0.005:
+                ring = PolygonPatch(
+                    obj.points, closed=True, fill=False, edgecolor="#1f77b4", linewidth=1 + 5 * p, zorder=4
+                )
+                ax.add_patch(ring)
     xmin, ymin, xmax, ymax = world.bounds
-    axes.set_xlim(xmin, xmax)
-    axes.set_ylim(ymin, ymax)
-    axes.set_aspect("equal")
-    axes.grid(alpha=0.25)
-    axes.set_xlabel("x (m, east)")
-    axes.set_ylabel("y (m, north)")
-    if title:
-        axes.set_title(title, fontsize=10)
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
 
 
-def save_figure(figure: Figure, path: str | Path, **metadata: Any) -> Path:
-    """Write the figure as a PNG (creating folders); returns the path."""
+def draw_robot(ax: Axes, pose: Pose, length: float = 1.5) -> None:
+    """The robot as a dot with an arrow along its heading."""
+    ax.plot(pose.x, pose.y, marker="o", color="black", markersize=7, zorder=8)
+    dx, dy = length * np.cos(pose.yaw), length * np.sin(pose.yaw)
+    ax.arrow(pose.x, pose.y, dx, dy, width=0.12, color="black", length_includes_head=True, zorder=8)
+
+
+def draw_path(
+    ax: Axes, points: ArrayLike, *, colour: str = "black", label: str | None = None, width: float = 2.0
+) -> None:
+    """A path with a pink cross at its start and a green one at its end (as the paper's Fig. 4)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    ax.plot(pts[:, 0], pts[:, 1], color=colour, linewidth=width, label=label, zorder=7)
+    ax.plot(*pts[0], marker="x", color="#ff69b4", markersize=10, markeredgewidth=3, zorder=8)
+    ax.plot(*pts[-1], marker="x", color="#2ca02c", markersize=10, markeredgewidth=3, zorder=8)
+
+
+def save(figure: Figure, path: str | Path) -> Path:
+    """Write the figure as a PNG (parent folders created); returns the path."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    figure.tight_layout()
-    figure.savefig(out, dpi=110, metadata={k: str(v) for k, v in metadata.items()} or None)
+    figure.savefig(out, dpi=110)
     return out

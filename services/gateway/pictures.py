@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from common.pictures import draw_world, new_figure, save_figure
+from common.pictures import draw_path, draw_robot, draw_world, new_figure, save
 from common.scene import Pose
 from common.world import World
 
@@ -14,24 +14,25 @@ __all__ = ["draw_answer_png", "draw_world_png"]
 
 def draw_world_png(world: World, path: Path, pose: Pose | None = None) -> Path:
     """The world with numbered objects, as a PNG."""
-    figure, axes = new_figure()
-    draw_world(axes, world, pose, title=f"world {world.seq} ({world.mode}), {len(world.objects)} objects")
-    return save_figure(figure, path)
+    figure, (axes,) = new_figure(1, 7.0)
+    draw_world(axes, world)
+    if pose is not None:
+        draw_robot(axes, pose)
+    axes.set_title(f"world {world.seq} ({world.mode}), {len(world.objects)} objects", fontsize=9)
+    return save(figure, path)
 
 
 def draw_answer_png(world: World, pose: Pose | None, reply: dict[str, Any], path: Path) -> Path:
     """A CommandReply over the world: goal probabilities, the path landmark and the path."""
     probabilities = {d["id"]: d["probability"] for d in reply.get("goal_distribution") or []}
     landmark = reply.get("path_landmark")
-    route = (reply.get("path") or {}).get("waypoints")
-    figure, axes = new_figure()
-    draw_world(
-        axes,
-        world,
-        pose,
-        probabilities=probabilities,
-        path=route,
-        highlight=[landmark["id"]] if landmark else [],
-        title=f"“{reply.get('text', '')}”\n{reply.get('status')}: {reply.get('message', '')[:90]}",
+    figure, (axes,) = new_figure(1, 7.0)
+    draw_world(axes, world, probabilities=probabilities, highlight=[landmark["id"]] if landmark else [])
+    if pose is not None:
+        draw_robot(axes, pose)
+    if reply.get("path"):
+        draw_path(axes, reply["path"]["waypoints"], label="path")
+    axes.set_title(
+        f"“{reply.get('text', '')}”\n{reply.get('status')}: {reply.get('message', '')[:100]}", fontsize=8
     )
-    return save_figure(figure, path)
+    return save(figure, path)

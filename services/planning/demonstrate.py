@@ -44,7 +44,7 @@ def click_path(
     """Open the scene in a window and collect clicked waypoints (Enter or right click ends)."""
     import matplotlib.pyplot as plt
 
-    from services.planning.figures import draw_world
+    from common.pictures import draw_world
 
     figure, ax = plt.subplots(figsize=(7, 7))
     ax.set_aspect("equal")

@@ -5,10 +5,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from common.pictures import draw_path, draw_world, new_figure, save
 from common.scene import Pose, Scene, SceneObject
 from common.world import world_from_scene
 from services.planning.demonstrations import Demonstration
-from services.planning.figures import draw_costs, draw_path, draw_world, new_figure, save
+from services.planning.figures import draw_costs
 from services.planning.modes import TERMS, ModeModel, unit_model
 from services.planning.planner import Planner, heading
 from services.planning.training import plan_demonstration

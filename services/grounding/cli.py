@@ -1,12 +1,247 @@
-"""Subcommands of the grounding service."""
+"""Grounding's subcommands: ``tbsnav ground``, ``teach``, ``train relations`` and the service."""
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.errors import UserError
+from common.pathcost import PathCostFn, PathCostQuery
+from common.scene import Pose, default_scene, load_scene
+from common.tbs import parse
+from common.world import World, world_from_scene
+from services.grounding.dataset import DATA_FILE, SPLITS, load_examples
+from services.grounding.features import FEATURE_SETS
+from services.grounding.inference import GroundingResult, PathCostUnavailable, ground
+from services.grounding.learning import accuracy_with_reference, evaluate, train_weights
+from services.grounding.options import add_grounding_arguments, settings_from_arguments
+from services.grounding.relations import (
+    DEFAULT_FEATURE_SET,
+    LEARNED_RELATIONS,
+    WEIGHTS_DIR,
+    profile_dir,
+    resolve_weights,
+    shipped_weights,
+    weights_from_json,
+    weights_to_json,
+)
 
 if TYPE_CHECKING:
     from services.cli import Commands
 
+__all__ = ["format_result", "planner_path_costs", "register"]
+
+
+def planner_path_costs() -> PathCostFn:
+    """The planner core's path costs, in-process; a planning error becomes :class:`PathCostUnavailable`."""
+    from services.planning.errors import PlanningError
+    from services.planning.pathcost import path_costs
+
+    def costs(world: World, pose: Pose, query: PathCostQuery) -> NDArray[np.float64]:
+        try:
+            return path_costs(world, pose, query)
+        except PlanningError as error:
+            raise PathCostUnavailable(str(error)) from None
+
+    return costs
+
+
+def format_result(result: GroundingResult, text: str) -> str:
+    """A person's reading of a grounding: the goal, the alternatives, the landmark, why, and warnings."""
+    lines = [text]
+    alternatives = ", ".join(f"{s.id} ({s.probability:.2f})" for s in result.goal_distribution[1:4])
+    lines.append(
+        f"goal: object {result.goal.id} (p={result.goal.probability:.2f}, {result.confidence} confidence)"
+    )
+    if alternatives:
+        lines.append(f"  then: {alternatives}")
+    if result.path_landmark is not None:
+        lines.append(
+            f"path landmark: object {result.path_landmark.id} (p={result.path_landmark.probability:.2f})"
+        )
+    if result.explanations:
+        lines.append("why:")
+        for explanation in result.explanations:
+            top = ", ".join(f"{s.id} {s.probability:.2f}" for s in explanation.distribution[:4])
+            lines.append(f"  {explanation.target}: {explanation.constraint}: {top}")
+    lines.append("path-cost factor: " + ("on" if result.path_cost_factor else "off"))
+    lines.extend(f"warning: {warning}" for warning in result.warnings)
+    return "\n".join(lines)
+
+
+def _run_ground(args: argparse.Namespace) -> int:
+    command = parse(args.text)
+    scene = load_scene(args.scene) if args.scene else default_scene()
+    settings = settings_from_arguments(args)
+    weights = resolve_weights(args.profile, args.feature_set)
+    costs = None if args.no_path_cost else planner_path_costs()
+    result = ground(
+        command, world_from_scene(scene), scene.robot, path_costs=costs, settings=settings, weights=weights
+    )
+    if args.json:
+        print(json.dumps(result.to_c3(args.text)))
+    else:
+        print(format_result(result, args.text))
+    return 0
+
+
+def _teach_target(args: argparse.Namespace) -> Path:
+    if args.out and args.profile:
+        raise UserError("give --out FILE or --profile NAME, not both")
+    if args.out:
+        return Path(args.out)
+    if args.profile:
+        return profile_dir(args.profile) / "examples.jsonl"
+    raise UserError("say where the examples go: --out FILE or --profile NAME")
+
+
+def _run_teach(args: argparse.Namespace) -> int:
+    from services.grounding.teach import TeachSession, render_scene, scene_listing
+
+    scene = load_scene(args.scene) if args.scene else default_scene()
+    session = TeachSession(scene, _teach_target(args), split=args.split)
+    if args.png:
+        print(f"picture: {render_scene(scene, args.png)}", file=sys.stderr)
+    if args.command is not None or args.answer is not None:
+        if args.command is None or args.answer is None:
+            raise UserError("--command and --answer go together")
+        total = session.add(args.command, args.answer, args.reference)
+        print(f"kept; {session.out} has {total} examples")
+        return 0
+    if args.list:
+        print(scene_listing(scene))
+        return 0
+    added = session.interact(input, print)
+    print(f"{added} examples added to {session.out}")
+    return 0
+
+
+def _score_table(feature_set: str, weights_text: str, examples: Sequence, reports: Sequence) -> list[str]:
+    weights = weights_from_json(weights_text, f"trained {feature_set} weights")
+    by_split = {split: [e for e in examples if e.split == split] for split in SPLITS}
+    scores = {split: evaluate(weights, items) for split, items in by_split.items() if items}
+    known = accuracy_with_reference(weights, by_split["heldout"]) if by_split["heldout"] else {}
+    fitted = {report.relation for report in reports}
+
+    def cell(split: str, relation: str) -> str:
+        score = scores.get(split, {}).get(relation)
+        return (
+            "   -      -   "
+            if score is None
+            else f"{score.count:3d} {score.accuracy:5.2f} {score.log_loss:5.2f}"
+        )
+
+    lines = [
+        f"{feature_set} features ({', '.join(weights.features)})",
+        "relation   train: n   acc  loss  held-out: n  acc  loss  acc|ref",
+    ]
+    for relation in LEARNED_RELATIONS:
+        tag = "" if relation in fitted else "  (kept)"
+        ref = f"{known[relation]:5.2f}" if relation in known else "   - "
+        lines.append(f"{relation:<9} {cell('train', relation)}   {cell('heldout', relation)}   {ref}{tag}")
+    for split, label in (("train", "all train"), ("heldout", "all held-out")):
+        if split in scores:
+            values = list(scores[split].values())
+            n = sum(s.count for s in values)
+            accuracy = sum(s.accuracy * s.count for s in values) / n
+            loss = sum(s.log_loss * s.count for s in values) / n
+            lines.append(f"{label}: {n} examples, accuracy {accuracy:.3f}, log-loss {loss:.3f}")
+    return lines
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    if args.profile:
+        folder = profile_dir(args.profile)
+        data = Path(args.data) if args.data else folder / "examples.jsonl"
+        out = Path(args.out) if args.out else folder
+        feature_sets = [args.feature_set or DEFAULT_FEATURE_SET]
+    else:
+        data = Path(args.data) if args.data else DATA_FILE
+        out = Path(args.out) if args.out else WEIGHTS_DIR
+        feature_sets = (
+            [args.feature_set] if args.feature_set else sorted(FEATURE_SETS, key=lambda f: f != "paper")
+        )
+    examples = load_examples(data)
+    print(f"{len(examples)} examples from {data}", flush=True)
+    differences = 0
+    for feature_set in feature_sets:
+        fallback = shipped_weights(feature_set) if args.profile else None
+        try:
+            weights, reports = train_weights(
+                examples, feature_set, fallback=fallback, progress=lambda line: print(line, flush=True)
+            )
+        except ValueError as error:
+            raise UserError(str(error)) from None
+        counts = {r.relation: r.examples for r in reports}
+        text = weights_to_json(weights, {"data": data.name, "examples": counts})
+        target = out / ("relations.json" if args.profile else f"relations-{feature_set}.json")
+        if args.check:
+            same = target.is_file() and target.read_text(encoding="utf-8") == text
+            differences += not same
+            print(f"{target}: {'reproduced exactly' if same else 'DIFFERS from the trained weights'}")
+        else:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_text(text, encoding="utf-8")
+            print(f"wrote {target}")
+        print("\n".join(_score_table(feature_set, text, examples, reports)), flush=True)
+    return 1 if differences else 0
+
+
+def _service_main(argv: list[str]) -> int:
+    from common.bus import service_main
+    from services.grounding.service import GroundingService
+
+    return service_main(GroundingService, argv)
+
 
 def register(commands: Commands) -> None:
-    """Add this service's subcommands to ``tbsnav``."""
+    """Add ``tbsnav ground``, ``tbsnav teach``, ``tbsnav train relations`` and ``tbsnav grounding``."""
+    ground_parser = commands.add(
+        "ground",
+        help="ground a TBS command's goal and path landmark in a scene (Algorithms 1 and 2)",
+        description="Ground a TBS command in a scene (DESIGN.md C3); without --scene, the default scene.",
+    )
+    ground_parser.add_argument("text", help='the command, e.g. "navigate to the car left of the grass"')
+    ground_parser.add_argument(
+        "--scene", metavar="FILE", help="scene file (default: the embedded default scene)"
+    )
+    ground_parser.add_argument("--json", action="store_true", help="print the C3 JSON object")
+    add_grounding_arguments(ground_parser)
+    ground_parser.set_defaults(run=_run_ground)
+
+    teach = commands.add(
+        "teach",
+        help="make relation examples: show a scene, take a command and the object you mean",
+        description="Show a scene with numbered objects and keep (command, object) examples for training.",
+    )
+    teach.add_argument("--scene", metavar="FILE", help="scene file (default: the embedded default scene)")
+    teach.add_argument("--out", metavar="FILE", help="data set file to append to")
+    teach.add_argument("--profile", metavar="NAME", help="append to profile NAME's examples")
+    teach.add_argument("--png", metavar="FILE", help="draw the scene with numbered objects here")
+    teach.add_argument("--list", action="store_true", help="print the objects and stop")
+    teach.add_argument("--command", metavar="TEXT", help="the command (non-interactive, with --answer)")
+    teach.add_argument("--answer", metavar="ID", help="the id of the object the command means")
+    teach.add_argument("--reference", metavar="ID", help="the id of the reference object, when it is clear")
+    teach.add_argument("--split", choices=SPLITS, default="train", help="train (default) or heldout")
+    teach.set_defaults(run=_run_teach)
+
+    train = commands.add_training("relations", help="learn the relation weights from the examples (Sec. V-D)")
+    train.add_argument(
+        "--data", metavar="FILE", help=f"examples (default {DATA_FILE.name}, or the profile's)"
+    )
+    train.add_argument("--out", metavar="DIR", help="where the weights go (default: shipped, or the profile)")
+    train.add_argument("--profile", metavar="NAME", help="train profile NAME from its examples")
+    train.add_argument("--feature-set", choices=sorted(FEATURE_SETS), help="train only this feature set")
+    train.add_argument(
+        "--check", action="store_true", help="compare with the weights on disk instead of writing"
+    )
+    train.set_defaults(run=_run_train)
+
+    commands.add_service("grounding", help="run the grounding service on the bus", main=_service_main)

@@ -1,0 +1,308 @@
+"""Spatial relation features φ(x, y, o_i, o_j) of Eq. 3, vectorised over every (reference, object) pair."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+from common.scene import Pose, SceneObject
+
+__all__ = [
+    "FEATURE_SETS",
+    "PairGeometry",
+    "WorldGeometry",
+    "feature_matrix",
+    "linear_scores",
+    "pair_geometry",
+    "world_geometry",
+]
+
+MIN_HALF_EXTENT_M = 0.5
+"""Smallest half-extent of a reference, so that tiny objects do not magnify offsets."""
+
+
+@dataclass(frozen=True)
+class WorldGeometry:
+    """What the features need of each object: the centre and the convex envelope, flattened.
+
+    ``centres[o]`` is ``center(o)`` (the area centroid of the convex envelope,
+    as :func:`common.geometry.centroid`); the envelope of object ``o`` is
+    ``vertices[starts[o] : starts[o] + counts[o]]``, counter-clockwise, not closed.
+    """
+
+    centres: NDArray[np.float64]
+    vertices: NDArray[np.float64]
+    starts: NDArray[np.intp]
+    counts: NDArray[np.intp]
+
+    def hull(self, index: int) -> NDArray[np.float64]:
+        """The convex envelope of one object as an ``(m, 2)`` array."""
+        start = self.starts[index]
+        return self.vertices[start : start + self.counts[index]]
+
+    def __len__(self) -> int:
+        return len(self.centres)
+
+
+def world_geometry(objects: Sequence[SceneObject]) -> WorldGeometry:
+    """Centres and convex envelopes of all objects, computed by shapely's vectorised functions."""
+    if not objects:
+        empty = np.zeros((0, 2))
+        return WorldGeometry(empty, empty, np.zeros(0, np.intp), np.zeros(0, np.intp))
+    counts = np.array([len(obj.polygon) for obj in objects])
+    flat = np.concatenate([obj.points for obj in objects])
+    rings = shapely.linearrings(flat, indices=np.repeat(np.arange(len(objects)), counts))
+    hulls = shapely.normalize(shapely.convex_hull(shapely.polygons(rings)))
+    centres = shapely.get_coordinates(shapely.centroid(hulls))
+    coords, owner = shapely.get_coordinates(hulls, return_index=True)
+    ring_sizes = np.bincount(owner, minlength=len(objects))
+    ring_starts = np.concatenate([[0], np.cumsum(ring_sizes)[:-1]])
+    # shapely closes each ring by repeating its first vertex; drop that repetition.
+    position = np.arange(len(coords)) - ring_starts[owner]
+    keep = position < ring_sizes[owner] - 1
+    vertices = coords[keep]
+    hull_counts = (ring_sizes - 1).astype(np.intp)
+    hull_starts = np.concatenate([[0], np.cumsum(hull_counts)[:-1]]).astype(np.intp)
+    # normalize() orients exterior rings clockwise; the edge features want counter-clockwise.
+    owner_kept = owner[keep]
+    position_kept = np.arange(len(vertices)) - hull_starts[owner_kept]
+    reverse = hull_starts[owner_kept] + hull_counts[owner_kept] - 1 - position_kept
+    return WorldGeometry(centres, vertices[reverse], hull_starts, hull_counts)
+
+
+def _reference_vertices(
+    geometry: WorldGeometry, references: NDArray[np.intp]
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
+    """The references' envelope vertices, flat; the reference row of each vertex; each row's first vertex."""
+    counts = geometry.counts[references]
+    group_starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
+    owner = np.repeat(np.arange(len(references)), counts)
+    position = np.arange(int(counts.sum())) - group_starts[owner]
+    return geometry.vertices[geometry.starts[references][owner] + position], owner, group_starts
+
+
+def _nearest_vertex_distances(geometry: WorldGeometry, references: NDArray[np.intp]) -> NDArray[np.float64]:
+    vertices, _, group_starts = _reference_vertices(geometry, references)
+    dx = vertices[:, 0:1] - geometry.centres[None, :, 0]
+    dy = vertices[:, 1:2] - geometry.centres[None, :, 1]
+    return np.sqrt(np.minimum.reduceat(dx * dx + dy * dy, group_starts, axis=0))
+
+
+def _edge_distances(geometry: WorldGeometry, references: NDArray[np.intp]) -> NDArray[np.float64]:
+    vertices, owner, group_starts = _reference_vertices(geometry, references)
+    counts = geometry.counts[references]
+    # Each vertex starts an edge that ends at the next vertex of its envelope (the last one wraps).
+    position = np.arange(len(vertices)) - group_starts[owner]
+    edge = vertices[group_starts[owner] + (position + 1) % counts[owner]] - vertices
+    length2 = np.maximum((edge**2).sum(axis=1), 1e-18)
+    rel = geometry.centres[None, :, :] - vertices[:, None, :]
+    ex, ey = edge[:, 0:1], edge[:, 1:2]
+    t = np.clip((rel[..., 0] * ex + rel[..., 1] * ey) / length2[:, None], 0.0, 1.0)
+    gap = np.minimum.reduceat(np.hypot(rel[..., 0] - t * ex, rel[..., 1] - t * ey), group_starts, axis=0)
+    # Inside a counter-clockwise envelope a point is on the left of every edge.
+    inside = np.minimum.reduceat(ex * rel[..., 1] - ey * rel[..., 0], group_starts, axis=0) >= 0
+    return np.where(inside, 0.0, gap)
+
+
+def _half_extents(
+    geometry: WorldGeometry, references: NDArray[np.intp], axes: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Half the reference's extent along its axis and across it (at least ``MIN_HALF_EXTENT_M``)."""
+    vertices, owner, group_starts = _reference_vertices(geometry, references)
+    rel = vertices - geometry.centres[references][owner]
+    along = np.abs(rel[:, 0] * axes[owner, 0] + rel[:, 1] * axes[owner, 1])
+    across = np.abs(rel[:, 1] * axes[owner, 0] - rel[:, 0] * axes[owner, 1])
+    return (
+        np.maximum(np.maximum.reduceat(along, group_starts), MIN_HALF_EXTENT_M),
+        np.maximum(np.maximum.reduceat(across, group_starts), MIN_HALF_EXTENT_M),
+    )
+
+
+def _unit(values: NDArray[np.float64], norm: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.divide(values, norm, out=np.zeros_like(values), where=norm > 0)
+
+
+class PairGeometry:
+    """The primitives of every pair (reference row r, object j), each an ``(r, n)`` array made on first use.
+
+    ``distance`` is the paper's: between centres, or from the object's centre
+    to the nearest vertex of a building reference. ``sin`` and ``cos`` are of
+    the angle between the reference axis (robot→reference, or the building's
+    nearest PCA axis) and the reference→object axis; ``sin > 0`` is on the
+    reference's left as the robot sees it, ``cos > 0`` behind it.
+    """
+
+    def __init__(
+        self,
+        geometry: WorldGeometry,
+        references: NDArray[np.intp],
+        building: NDArray[np.bool_],
+        axes: NDArray[np.float64],
+    ) -> None:
+        self.geometry = geometry
+        self.references = references
+        self.building = building
+        self.axes = axes
+        origin = geometry.centres[references]
+        self._dx = geometry.centres[None, :, 0] - origin[:, 0:1]
+        self._dy = geometry.centres[None, :, 1] - origin[:, 1:2]
+
+    @cached_property
+    def centre_distance(self) -> NDArray[np.float64]:
+        """Distance between the centres."""
+        return np.sqrt(self._dx * self._dx + self._dy * self._dy)
+
+    @cached_property
+    def longitudinal(self) -> NDArray[np.float64]:
+        """Offset of the object along the reference axis (behind > 0), metres."""
+        return self.axes[:, 0:1] * self._dx + self.axes[:, 1:2] * self._dy
+
+    @cached_property
+    def lateral(self) -> NDArray[np.float64]:
+        """Offset of the object across the reference axis (left > 0), metres."""
+        return self.axes[:, 0:1] * self._dy - self.axes[:, 1:2] * self._dx
+
+    @cached_property
+    def sin(self) -> NDArray[np.float64]:
+        """Sine of the angle from the reference axis to the reference→object axis (left > 0)."""
+        return _unit(self.lateral, self.centre_distance)
+
+    @cached_property
+    def cos(self) -> NDArray[np.float64]:
+        """Cosine of that angle (behind > 0)."""
+        return _unit(self.longitudinal, self.centre_distance)
+
+    @cached_property
+    def distance(self) -> NDArray[np.float64]:
+        """The paper's distance: centre to centre, or to a building reference's nearest vertex."""
+        if not self.building.any():
+            return self.centre_distance
+        distance = self.centre_distance.copy()
+        distance[self.building] = _nearest_vertex_distances(self.geometry, self.references[self.building])
+        return distance
+
+    @cached_property
+    def edge_distance(self) -> NDArray[np.float64]:
+        """Distance from the object's centre to the reference's convex envelope (0 inside)."""
+        return _edge_distances(self.geometry, self.references)
+
+    @cached_property
+    def _extent_offsets(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        half_along, half_across = _half_extents(self.geometry, self.references, self.axes)
+        return self.longitudinal / half_along[:, None], self.lateral / half_across[:, None]
+
+    @cached_property
+    def sin_extent(self) -> NDArray[np.float64]:
+        """Like ``sin``, with the offsets measured in the reference's half-extents (a building's façades)."""
+        along, across = self._extent_offsets
+        return _unit(across, np.hypot(along, across))
+
+    @cached_property
+    def cos_extent(self) -> NDArray[np.float64]:
+        """Like ``cos``, with the offsets measured in the reference's half-extents."""
+        along, across = self._extent_offsets
+        return _unit(along, np.hypot(along, across))
+
+
+def _reference_axes(
+    geometry: WorldGeometry, references: NDArray[np.intp], building: NDArray[np.bool_], robot: Pose
+) -> NDArray[np.float64]:
+    view = geometry.centres[references] - robot.xy
+    norms = np.hypot(view[:, 0], view[:, 1])
+    heading = np.array([np.cos(robot.yaw), np.sin(robot.yaw)])
+    # A reference under the robot has no viewing direction: the robot's heading stands in.
+    axes = np.where(norms[:, None] > 1e-9, view / np.where(norms > 1e-9, norms, 1.0)[:, None], heading)
+    if building.any():
+        axes[building] = _nearest_pca_axes(geometry, references[building], axes[building])
+    return axes
+
+
+def _nearest_pca_axes(
+    geometry: WorldGeometry, references: NDArray[np.intp], directions: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`common.geometry.nearest_axis` for many polygons at once (second moments of the envelopes)."""
+    vertices, owner, group_starts = _reference_vertices(geometry, references)
+    counts = geometry.counts[references]
+    position = np.arange(len(vertices)) - group_starts[owner]
+    a = vertices - geometry.centres[references][owner]
+    b = a[group_starts[owner] + (position + 1) % counts[owner]]
+    # Triangles fanned at the centroid: sxx, syy carry a factor 12 and sxy 24, so 2·cov_xy / (cov_xx - cov_yy)
+    # is sxy / (sxx - syy).
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    sxx = np.add.reduceat(cross * (a[:, 0] ** 2 + a[:, 0] * b[:, 0] + b[:, 0] ** 2), group_starts)
+    syy = np.add.reduceat(cross * (a[:, 1] ** 2 + a[:, 1] * b[:, 1] + b[:, 1] ** 2), group_starts)
+    sxy = np.add.reduceat(
+        cross * (2 * a[:, 0] * a[:, 1] + a[:, 0] * b[:, 1] + b[:, 0] * a[:, 1] + 2 * b[:, 0] * b[:, 1]),
+        group_starts,
+    )
+    angle = 0.5 * np.arctan2(sxy, sxx - syy)
+    primary = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    secondary = np.stack([-primary[:, 1], primary[:, 0]], axis=1)
+    along_primary = (primary * directions).sum(axis=1)
+    along_secondary = (secondary * directions).sum(axis=1)
+    use_primary = np.abs(along_primary) >= np.abs(along_secondary)
+    chosen = np.where(use_primary[:, None], primary, secondary)
+    signs = np.where(use_primary, np.sign(along_primary), np.sign(along_secondary))
+    return chosen * np.where(signs == 0, 1.0, signs)[:, None]
+
+
+def pair_geometry(
+    geometry: WorldGeometry, references: NDArray[np.intp], building: NDArray[np.bool_], robot: Pose
+) -> PairGeometry:
+    """The primitives of Sec. V-B for references × all objects, from the robot's position.
+
+    ``building[r]`` tells whether reference ``references[r]`` is treated as a
+    building: its nearest PCA axis replaces the robot→reference axis and the
+    paper's distance is to its nearest vertex.
+    """
+    references = np.asarray(references, dtype=np.intp)
+    building = np.asarray(building, dtype=bool)
+    return PairGeometry(
+        geometry, references, building, _reference_axes(geometry, references, building, robot)
+    )
+
+
+_FEATURES: dict[str, Callable[[PairGeometry], NDArray[np.float64]]] = {
+    "distance": lambda p: p.distance,
+    "sin": lambda p: p.sin,
+    "cos": lambda p: p.cos,
+    "log_distance": lambda p: np.log1p(p.distance),
+    "edge_distance": lambda p: p.edge_distance,
+    "log_edge_distance": lambda p: np.log1p(p.edge_distance),
+    "sin_extent": lambda p: p.sin_extent,
+    "cos_extent": lambda p: p.cos_extent,
+    "lateral": lambda p: p.lateral,
+    "longitudinal": lambda p: p.longitudinal,
+}
+
+FEATURE_SETS: dict[str, tuple[str, ...]] = {
+    "paper": ("distance", "sin", "cos"),
+    "extended": ("distance", "sin", "cos", "edge_distance", "log_edge_distance", "sin_extent", "cos_extent"),
+}
+"""Named feature sets: ``paper`` is Sec. V-B's; ``extended`` adds what won on held-out examples."""
+
+
+def feature_matrix(pairs: PairGeometry, names: Sequence[str]) -> NDArray[np.float64]:
+    """The features ``names`` of every pair as an ``(r, n, k)`` array."""
+    unknown = [name for name in names if name not in _FEATURES]
+    if unknown:
+        raise ValueError(f"unknown feature {unknown[0]!r}; known: {', '.join(_FEATURES)}")
+    return np.stack([_FEATURES[name](pairs) for name in names], axis=-1)
+
+
+def linear_scores(
+    pairs: PairGeometry, names: Sequence[str], weights: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``w · φ`` of every pair as an ``(r, n)`` array, computing only the features with a non-zero weight."""
+    if len(names) != len(weights):
+        raise ValueError(f"{len(weights)} weights for {len(names)} features")
+    total = np.zeros_like(pairs.centre_distance)
+    for name, weight in zip(names, weights, strict=True):
+        if weight != 0.0:
+            total += weight * _FEATURES[name](pairs)
+    return total

@@ -1,0 +1,554 @@
+"""Object grounding: Algorithm 2 over constraint trees and Algorithm 1's joint with the path-cost factor."""
+
+from __future__ import annotations
+
+import math
+import weakref
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.errors import UserError
+from common.pathcost import PathCostFn, PathCostQuery
+from common.scene import Pose
+from common.tbs.ast import And, Command, Constraint, Leaf, Not, command_to_json, constraint_to_text, leaves
+from common.world import World, pose_to_fields
+from services.grounding.features import WorldGeometry, pair_geometry, world_geometry
+from services.grounding.labels import BUILDING, LabelPosteriors, label_posteriors
+from services.grounding.relations import RelationWeights, relation_distribution, shipped_weights
+
+__all__ = [
+    "Explanation",
+    "GroundingError",
+    "GroundingResult",
+    "GroundingSettings",
+    "JointEntry",
+    "PathCostUnavailable",
+    "ScoredObject",
+    "command_symbols",
+    "ground",
+    "is_building",
+    "reference_candidates",
+]
+
+
+class GroundingError(UserError):
+    """No grounding is possible; ``reason`` is a ServiceError reason (``empty_world``, ``no_candidate``)."""
+
+    def __init__(self, reason: str, message: str) -> None:
+        self.reason = reason
+        super().__init__(message)
+
+
+class PathCostUnavailable(RuntimeError):
+    """Raised by a path-cost function that cannot answer now; grounding then goes on without the factor."""
+
+
+@dataclass(frozen=True)
+class GroundingSettings:
+    """The knobs of grounding; the defaults are the ones documented in docs/grounding.md."""
+
+    epsilon: float = 1e-3
+    """Mass of a command symbol that no object carries, in each labelled object's distribution (Sec. V-B)."""
+    building_threshold: float = 0.5
+    """P_o(Building) above which a reference gets the PCA-axis and nearest-vertex features."""
+    alpha: float = 0.5
+    """Weight of the path-cost factor exp(-alpha c'_ij); c' counts expected candidate path costs."""
+    path_cost: bool = True
+    """Whether path costs reweight the joint (Algorithm 1's optional step)."""
+    reference_mass: float = 1e-4
+    """Least probable reference candidates are skipped while their combined posterior stays below this."""
+    candidate_mass: float = 1e-4
+    """Least probable goals (landmarks) get no path cost while their combined mass stays below this."""
+    max_goals: int = 256
+    """Most goal candidates whose path costs are asked."""
+    max_landmarks: int = 16
+    """Most path-landmark candidates whose path costs are asked (each costs the planner one search)."""
+    confident_above: float = 0.5
+    """The answer is ``high`` confidence when the goal is at least this probable and nothing was warned."""
+    joint_top: int = 10
+    """Pairs listed in ``joint``."""
+    explanation_top: int = 10
+    """Objects listed in each explanation's distribution."""
+    node_scale: str = "max"
+    """How Algorithm 2 normalises a node: ``max`` (the best object satisfies it) or ``sum`` (the paper's)."""
+
+    def __post_init__(self) -> None:
+        for name in ("epsilon", "reference_mass", "candidate_mass"):
+            value = getattr(self, name)
+            if not 0 < value < 1:
+                raise ValueError(f"{name} must be in (0, 1), got {value}")
+        if not 0 <= self.building_threshold <= 1:
+            raise ValueError(f"building_threshold must be in [0, 1], got {self.building_threshold}")
+        if not (math.isfinite(self.alpha) and self.alpha >= 0):
+            raise ValueError(f"alpha must be a finite number >= 0, got {self.alpha}")
+        if self.node_scale not in ("max", "sum"):
+            raise ValueError(f"node_scale must be 'max' or 'sum', got {self.node_scale!r}")
+        for name in ("max_goals", "max_landmarks", "joint_top", "explanation_top"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class ScoredObject:
+    """An object id with a probability."""
+
+    id: str
+    probability: float
+
+    def to_fields(self) -> dict[str, Any]:
+        """The ``{"id", "probability"}`` form of C3."""
+        return {"id": self.id, "probability": self.probability}
+
+
+@dataclass(frozen=True)
+class JointEntry:
+    """One (goal, path landmark) pair of Algorithm 1's joint, with its path cost when one was asked."""
+
+    goal: str
+    path_landmark: str | None
+    probability: float
+    path_cost: float | None = None
+
+    def to_fields(self) -> dict[str, Any]:
+        """The Grounding message's form of the pair."""
+        cost = self.path_cost if self.path_cost is not None and math.isfinite(self.path_cost) else None
+        return {
+            "goal": self.goal,
+            "path_landmark": self.path_landmark,
+            "probability": self.probability,
+            "path_cost": cost,
+        }
+
+
+@dataclass(frozen=True)
+class Explanation:
+    """The distribution of one constraint node (Algorithm 2), for the goal or the path landmark."""
+
+    target: str
+    constraint: str
+    distribution: tuple[ScoredObject, ...]
+
+    def to_fields(self) -> dict[str, Any]:
+        """The Grounding message's form of the explanation."""
+        return {
+            "target": self.target,
+            "constraint": self.constraint,
+            "distribution": [s.to_fields() for s in self.distribution],
+        }
+
+
+def _distribution_fields(items: Sequence[ScoredObject]) -> list[dict[str, Any]]:
+    return [s.to_fields() for s in items]
+
+
+@dataclass(frozen=True)
+class GroundingResult:
+    """What grounding found: the goal and path landmark, their distributions, and why.
+
+    ``goal`` and ``path_landmark`` are the most probable pair of the joint
+    (the paper's choice), each with its marginal probability;
+    ``goal_distribution`` is sorted, most probable first, and sums to 1.
+    """
+
+    command: Command
+    goal: ScoredObject
+    goal_distribution: tuple[ScoredObject, ...]
+    path_landmark: ScoredObject | None
+    path_landmark_distribution: tuple[ScoredObject, ...]
+    joint: tuple[JointEntry, ...]
+    explanations: tuple[Explanation, ...]
+    confidence: str
+    warnings: tuple[str, ...]
+    path_cost_factor: bool
+    pose: Pose
+    world_seq: int = 0
+
+    def to_c3(self, text: str) -> dict[str, Any]:
+        """The ``tbsnav ground --json`` object of DESIGN.md C3, plus grounding's own fields."""
+        return {
+            "text": text,
+            "action": self.command.action,
+            "mode": self.command.mode,
+            "goal": self.goal.to_fields(),
+            "goal_distribution": _distribution_fields(self.goal_distribution),
+            "path_landmark": None if self.path_landmark is None else self.path_landmark.to_fields(),
+            "path_landmark_distribution": _distribution_fields(self.path_landmark_distribution),
+            "confidence": self.confidence,
+            "warnings": list(self.warnings),
+            "path_cost_factor": self.path_cost_factor,
+            "joint": [j.to_fields() for j in self.joint],
+            "explanations": [e.to_fields() for e in self.explanations],
+        }
+
+    def to_message_fields(self, command_id: str, text: str) -> dict[str, Any]:
+        """The fields of a ``tbsnav.Grounding/1`` message."""
+        return {
+            "command_id": command_id,
+            "text": text,
+            "command": command_to_json(self.command),
+            "goal": self.goal.to_fields(),
+            "goal_distribution": _distribution_fields(self.goal_distribution),
+            "path_landmark": None if self.path_landmark is None else self.path_landmark.to_fields(),
+            "path_landmark_distribution": _distribution_fields(self.path_landmark_distribution),
+            "joint": [j.to_fields() for j in self.joint],
+            "explanations": [e.to_fields() for e in self.explanations],
+            "confidence": self.confidence,
+            "warnings": list(self.warnings),
+            "pose": pose_to_fields(self.pose),
+            "world_seq": self.world_seq,
+            "path_cost_factor": self.path_cost_factor,
+        }
+
+
+def command_symbols(command: Command) -> list[str]:
+    """Every label the command names: goal, path landmark, and the references of their constraints."""
+    symbols = [command.goal.label]
+    symbols += [leaf.label for leaf in leaves(command.goal.constraints)]
+    if command.path_constraints is not None:
+        symbols.append(command.path_constraints.label)
+        symbols += [leaf.label for leaf in leaves(command.path_constraints.constraints)]
+    return symbols
+
+
+# --- geometry of a world, kept while the same World object is grounded again ----------------
+
+_geometry_cache: tuple[weakref.ref[World], WorldGeometry] | None = None
+
+
+def _geometry_of(world: World) -> WorldGeometry:
+    global _geometry_cache  # noqa: PLW0603 - a one-entry cache: the service grounds many commands per world
+    cached = _geometry_cache
+    if cached is not None and cached[0]() is world:
+        return cached[1]
+    geometry = world_geometry(world.objects)
+    _geometry_cache = (weakref.ref(world), geometry)
+    return geometry
+
+
+def reference_candidates(
+    labels: LabelPosteriors, label: str, skipped_mass: float
+) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """The objects that may be the reference ``label`` and their renormalised posterior P_ψ.
+
+    The least probable ones are skipped while their combined posterior stays
+    below ``skipped_mass``, so that a large world costs few reference rows.
+    """
+    posterior = labels.posterior(label)
+    order = np.argsort(-posterior, kind="stable")
+    count = int(np.searchsorted(np.cumsum(posterior[order]), 1.0 - skipped_mass)) + 1
+    kept = np.sort(order[: min(count, int((posterior > 0).sum()))])
+    return kept, posterior[kept] / posterior[kept].sum()
+
+
+def is_building(labels: LabelPosteriors, objects: NDArray[np.intp], threshold: float) -> NDArray[np.bool_]:
+    """Whether each object is probably a building (P_o(Building) above ``threshold``)."""
+    return labels.likelihood(BUILDING)[objects] > threshold
+
+
+# --- Algorithm 2 -------------------------------------------------------------------------------
+
+
+@dataclass
+class _Grounder:
+    """The state of one grounding: the world's geometry, the label posteriors, the relation model."""
+
+    geometry: WorldGeometry
+    labels: LabelPosteriors
+    robot: Pose
+    weights: RelationWeights
+    settings: GroundingSettings
+    ids: list[str]
+    explanations: list[Explanation] = field(default_factory=list)
+    _references: dict[str, tuple[NDArray[np.intp], NDArray[np.float64], Any]] = field(default_factory=dict)
+
+    def references(self, label: str) -> tuple[NDArray[np.intp], NDArray[np.float64], Any]:
+        """The reference candidates of a label, their renormalised posterior, and their pair geometry."""
+        if label not in self._references:
+            kept, prior = reference_candidates(self.labels, label, self.settings.reference_mass)
+            building = is_building(self.labels, kept, self.settings.building_threshold)
+            pairs = pair_geometry(self.geometry, kept, building, self.robot)
+            self._references[label] = (kept, prior, pairs)
+        return self._references[label]
+
+    def leaf(self, leaf: Leaf) -> NDArray[np.float64]:
+        """Eq. 4: P(o_j) = Σ_i P_{R, o_i}(o_j) P_ψ(o_i)."""
+        kept, prior, pairs = self.references(leaf.label)
+        return prior @ relation_distribution(pairs, kept, self.weights, leaf.relation)
+
+    def evaluate(self, node: Constraint, target: str) -> NDArray[np.float64]:
+        """Algorithm 2: how well each object satisfies ``node``, post-order, normalised at each node."""
+        if isinstance(node, Leaf):
+            values = self.leaf(node)
+        elif isinstance(node, Not):
+            values = 1.0 - self.evaluate(node.arg, target)
+        else:
+            left = self.evaluate(node.left, target)
+            right = self.evaluate(node.right, target)
+            values = left * right if isinstance(node, And) else left + right - left * right
+        values = np.clip(values, 0.0, None)
+        total, peak = values.sum(), values.max()
+        text = constraint_to_text(node)
+        if not peak > 0:
+            raise GroundingError("no_candidate", f"no object can satisfy '{text}'")
+        shown = values / total
+        self.explanations.append(
+            Explanation(target, text, _top(self.ids, shown, self.settings.explanation_top))
+        )
+        return shown if self.settings.node_scale == "sum" else values / peak
+
+    def tree(self, node: Constraint | None, target: str) -> NDArray[np.float64]:
+        """P_T of a constraint tree; uniform when there is none."""
+        if node is None:
+            return np.full(len(self.ids), 1.0 / len(self.ids))
+        values = self.evaluate(node, target)
+        return values / values.sum()
+
+
+def _top(
+    ids: Sequence[str], values: NDArray[np.float64], count: int | None = None
+) -> tuple[ScoredObject, ...]:
+    order = np.argsort(-values, kind="stable")
+    if count is not None:
+        order = order[:count]
+    return tuple(ScoredObject(ids[k], float(values[k])) for k in order if values[k] > 0)
+
+
+def _candidates(weights: NDArray[np.float64], mass: float, cap: int) -> tuple[NDArray[np.intp], float]:
+    """The likeliest entries covering all but ``mass`` of the total (at most ``cap``); the rest's share."""
+    order = np.argsort(-weights, kind="stable")
+    share = weights[order] / weights.sum()
+    count = min(int(np.searchsorted(np.cumsum(share), 1.0 - mass)) + 1, cap, int((weights > 0).sum()))
+    return order[:count], float(share[count:].sum())
+
+
+# --- Algorithm 1 -------------------------------------------------------------------------------
+
+
+def _scaled_costs(costs: NDArray[np.float64], prior: NDArray[np.float64]) -> NDArray[np.float64]:
+    """c' = (c - c_min) / c̄, c̄ the expected cost of the reachable pairs under the cost-free joint ``prior``.
+
+    Dimensionless, so that α means the same whatever the cost map's units:
+    a pair that costs one expected path more than the cheapest is e^α times
+    less probable. Unreachable pairs stay ``inf``.
+    """
+    finite = np.isfinite(costs)
+    weights = np.where(finite, prior, 0.0)
+    cheapest = float(costs[finite].min())
+    mean = float((weights * np.where(finite, costs, 0.0)).sum() / weights.sum()) if weights.sum() > 0 else 0.0
+    if mean <= 0:
+        return np.where(finite, 0.0, np.inf)
+    return np.where(finite, (costs - cheapest) / mean, np.inf)
+
+
+@dataclass(frozen=True)
+class _Factors:
+    """Algorithm 1's unnormalised factors: P_ψg P_Tg of each object, and P_ψp P_Tp with a landmark."""
+
+    goal: NDArray[np.float64]
+    landmark: NDArray[np.float64] | None
+
+    def table(self, goals: NDArray[np.intp], landmarks: NDArray[np.intp] | None) -> NDArray[np.float64]:
+        """The cost-free joint over candidate goals × landmarks (one column if none), unnormalised."""
+        if landmarks is None or self.landmark is None:
+            return self.goal[goals][:, None].copy()
+        table = self.goal[goals][:, None] * self.landmark[landmarks][None, :]
+        table[goals[:, None] == landmarks[None, :]] = 0.0  # the goal is not its own path landmark
+        return table
+
+
+@dataclass(frozen=True)
+class _Joint:
+    """The joint over candidate pairs, its normaliser over all pairs, the marginals over all objects."""
+
+    goals: NDArray[np.intp]
+    landmarks: NDArray[np.intp] | None
+    table: NDArray[np.float64]
+    normaliser: float
+    goal_marginal: NDArray[np.float64]
+    landmark_marginal: NDArray[np.float64] | None
+    costs: NDArray[np.float64] | None = None
+
+
+def _cost_free_joint(factors: _Factors, settings: GroundingSettings) -> _Joint:
+    """Without costs P(i, j) ∝ g_i h_j (i ≠ j): exact marginals, no n × n table; top pairs from the top."""
+    g, h = factors.goal, factors.landmark
+    shown = max(2, settings.joint_top)  # the best pair with i != j is among the two best of each side
+    goals, _ = _candidates(g, settings.candidate_mass, shown)
+    if h is None:
+        return _Joint(goals, None, factors.table(goals, None), float(g.sum()), g / g.sum(), None)
+    landmarks, _ = _candidates(h, settings.candidate_mass, shown)
+    goal_marginal = g * (h.sum() - h)
+    landmark_marginal = h * (g.sum() - g)
+    normaliser = float(g.sum() * h.sum() - g @ h)
+    if not normaliser > 0:
+        raise GroundingError("no_candidate", "the goal and the path landmark cannot be different objects")
+    return _Joint(
+        goals,
+        landmarks,
+        factors.table(goals, landmarks),
+        normaliser,
+        goal_marginal / normaliser,
+        landmark_marginal / normaliser,
+    )
+
+
+def _costed_joint(
+    factors: _Factors,
+    *,
+    query: PathCostQuery,
+    costs: NDArray[np.float64],
+    goals: NDArray[np.intp],
+    landmarks: NDArray[np.intp] | None,
+    alpha: float,
+) -> _Joint:
+    """Algorithm 1 with exp(-α c'_ij) over the candidates whose costs were asked; the others get zero."""
+    if costs.shape != query.shape:
+        raise ValueError(f"path costs of shape {costs.shape} do not fit the query's {query.shape}")
+    if not np.isfinite(costs).any():
+        raise GroundingError("no_candidate", "no candidate goal can be reached from the robot's position")
+    prior = factors.table(goals, landmarks)
+    table = prior * np.exp(-alpha * _scaled_costs(costs, prior))
+    total = float(table.sum())
+    if not total > 0:
+        raise GroundingError("no_candidate", "no reachable (goal, path landmark) pair of different objects")
+    goal_marginal = np.zeros(len(factors.goal))
+    goal_marginal[goals] = table.sum(axis=1) / total
+    landmark_marginal = None
+    if landmarks is not None:
+        landmark_marginal = np.zeros(len(factors.goal))
+        landmark_marginal[landmarks] = table.sum(axis=0) / total
+    return _Joint(goals, landmarks, table, total, goal_marginal, landmark_marginal, costs)
+
+
+def _path_cost_query(
+    command: Command, ids: Sequence[str], goals: NDArray[np.intp], landmarks: NDArray[np.intp] | None
+) -> PathCostQuery:
+    path = command.path_constraints
+    return PathCostQuery(
+        goals=tuple(ids[k] for k in goals),
+        landmarks=() if landmarks is None else tuple(ids[k] for k in landmarks),
+        mode=command.mode,
+        path_relation=None if path is None else path.relation,
+        goal_relation=command.goal.relation,
+    )
+
+
+def ground(
+    command: Command,
+    world: World,
+    pose: Pose,
+    *,
+    path_costs: PathCostFn | None = None,
+    settings: GroundingSettings | None = None,
+    weights: RelationWeights | None = None,
+    goal_id: str | None = None,
+) -> GroundingResult:
+    """Ground a command's goal and path landmark in ``world`` as seen from ``pose`` (Algorithms 1 and 2).
+
+    ``goal_id`` is a goal a person chose (after a clarify reply): the joint is
+    conditioned on it, so only the path landmark is still grounded.
+    ``path_costs`` gives c_ij (``common.pathcost``); without it, or with
+    ``settings.path_cost`` off, the joint has no path-cost factor. Costs are
+    asked only for the most probable candidates (``candidate_mass``,
+    ``max_goals``, ``max_landmarks``); the others get probability zero. A
+    path-cost function raising :class:`PathCostUnavailable` is noted in the
+    warnings and grounding goes on without the factor. Raises
+    :class:`GroundingError` for an empty world or when no object can be the goal.
+    """
+    settings = settings or GroundingSettings()
+    weights = weights or shipped_weights()
+    if not world.objects:
+        raise GroundingError("empty_world", "the world has no objects to ground the command in")
+    labels = label_posteriors(world.objects, command_symbols(command), settings.epsilon)
+    grounder = _Grounder(_geometry_of(world), labels, pose, weights, settings, world.ids)
+    warnings = [f"no object is labelled {name}; the answer has low confidence" for name in labels.unseen]
+    goal = _target(labels, grounder, command.goal.label, command.goal.constraints, "goal")
+    if goal_id is not None:
+        if goal_id not in world.ids:
+            raise GroundingError("no_candidate", f"the chosen goal {goal_id!r} is not an object of the world")
+        goal = np.where(np.array(world.ids) == goal_id, 1.0, 0.0)
+    landmark = None
+    path = command.path_constraints
+    if path is not None:
+        landmark = _target(labels, grounder, path.label, path.constraints, "path_landmark")
+    factors = _Factors(goal, landmark)
+    joint = None
+    if settings.path_cost and path_costs is not None and settings.alpha > 0:
+        goals, goals_left = _candidates(goal, settings.candidate_mass, settings.max_goals)
+        landmarks, landmarks_left = (None, 0.0)
+        if landmark is not None:
+            landmarks, landmarks_left = _candidates(landmark, settings.candidate_mass, settings.max_landmarks)
+        query = _path_cost_query(command, world.ids, goals, landmarks)
+        try:
+            costs = np.asarray(path_costs(world, pose, query), dtype=np.float64)
+        except PathCostUnavailable as error:
+            warnings.append(f"path costs unavailable ({error}); grounded without the path-cost factor")
+        else:
+            joint = _costed_joint(
+                factors, query=query, costs=costs, goals=goals, landmarks=landmarks, alpha=settings.alpha
+            )
+            left_out = max(goals_left, landmarks_left)
+            if left_out > settings.candidate_mass:
+                warnings.append(
+                    f"path costs were asked for the most probable candidates only; "
+                    f"{left_out:.1%} of the probability lay on the others"
+                )
+    joint = joint or _cost_free_joint(factors, settings)
+    return _result(command, world, pose, grounder, joint, warnings=warnings)
+
+
+def _target(
+    labels: LabelPosteriors, grounder: _Grounder, label: str, constraints: Constraint | None, target: str
+) -> NDArray[np.float64]:
+    """P_ψ(o) P_T(o) of the goal or the path landmark; raises no_candidate when it is zero everywhere."""
+    values = labels.posterior(label) * grounder.tree(constraints, target)
+    if not values.sum() > 0:
+        why = f" that is {constraint_to_text(constraints)}" if constraints is not None else ""
+        raise GroundingError("no_candidate", f"no object can be the {target.replace('_', ' ')} {label}{why}")
+    return values
+
+
+def _result(
+    command: Command, world: World, pose: Pose, grounder: _Grounder, joint: _Joint, *, warnings: list[str]
+) -> GroundingResult:
+    settings, ids = grounder.settings, world.ids
+    entries = []
+    for position in np.argsort(-joint.table, axis=None, kind="stable")[: settings.joint_top]:
+        row, column = np.unravel_index(position, joint.table.shape)
+        if joint.table[row, column] <= 0:
+            break
+        entries.append(
+            JointEntry(
+                goal=ids[int(joint.goals[row])],
+                path_landmark=None if joint.landmarks is None else ids[int(joint.landmarks[column])],
+                probability=float(joint.table[row, column] / joint.normaliser),
+                path_cost=None if joint.costs is None else float(joint.costs[row, column]),
+            )
+        )
+    best = entries[0]
+    goal = ScoredObject(best.goal, float(joint.goal_marginal[ids.index(best.goal)]))
+    path_landmark = None
+    landmark_distribution: tuple[ScoredObject, ...] = ()
+    if joint.landmark_marginal is not None and best.path_landmark is not None:
+        index = ids.index(best.path_landmark)
+        path_landmark = ScoredObject(best.path_landmark, float(joint.landmark_marginal[index]))
+        landmark_distribution = _top(ids, joint.landmark_marginal)
+    confident = not warnings and goal.probability >= settings.confident_above
+    return GroundingResult(
+        command=command,
+        goal=goal,
+        goal_distribution=_top(ids, joint.goal_marginal),
+        path_landmark=path_landmark,
+        path_landmark_distribution=landmark_distribution,
+        joint=tuple(entries),
+        explanations=tuple(grounder.explanations),
+        confidence="high" if confident else "low",
+        warnings=tuple(warnings),
+        path_cost_factor=joint.costs is not None,
+        pose=pose,
+        world_seq=world.seq,
+    )

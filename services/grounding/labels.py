@@ -1,0 +1,90 @@
+"""Label posteriors P_l(o) ∝ P_o(l) (Algorithm 1, Sec. V-B), with the command's unseen symbols added."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.labels import canonical_label, label_key
+from common.scene import SceneObject
+
+__all__ = ["BUILDING", "LabelPosteriors", "label_posteriors"]
+
+BUILDING = "Building"
+"""The label whose objects get the PCA-axis and nearest-vertex features (Sec. V-B)."""
+
+
+@dataclass(frozen=True)
+class LabelPosteriors:
+    """The label distributions of every object over the labels in play, and the posteriors they give.
+
+    ``matrix[o, k]`` is P_o(label k) after adding the command's unseen symbols
+    (each row sums to 1); ``names[k]`` is the canonical name of column ``k``.
+    ``unseen`` lists the command symbols that no object carries.
+    """
+
+    names: tuple[str, ...]
+    matrix: NDArray[np.float64]
+    unseen: tuple[str, ...]
+
+    def _column(self, label: str) -> int | None:
+        key = label_key(label)
+        for k, name in enumerate(self.names):
+            if label_key(name) == key:
+                return k
+        return None
+
+    def likelihood(self, label: str) -> NDArray[np.float64]:
+        """P_o(label) for every object; zeros for a label not in play."""
+        k = self._column(label)
+        return np.zeros(self.matrix.shape[0]) if k is None else self.matrix[:, k].copy()
+
+    def posterior(self, label: str) -> NDArray[np.float64]:
+        """P_label(o) = P(o | label) by Bayes with a uniform prior on objects (zeros if nobody carries it)."""
+        column = self.likelihood(label)
+        total = column.sum()
+        return column / total if total > 0 else column
+
+
+def label_posteriors(
+    objects: Sequence[SceneObject], symbols: Iterable[str], epsilon: float = 1e-3
+) -> LabelPosteriors:
+    """The label distributions of ``objects`` over the labels in play (theirs ∪ ``symbols``).
+
+    A symbol that no object carries gets mass ``epsilon`` in every labelled
+    object's distribution, which is then renormalised, so that some object
+    can still be grounded as it (Sec. V-B). An object without labels is
+    uniform over all labels in play. Names match by :func:`common.labels.label_key`.
+    """
+    if not epsilon > 0:
+        raise ValueError(f"epsilon must be positive, got {epsilon}")
+    names: dict[str, str] = {}
+    key_of: dict[str, str] = {}
+    for obj in objects:
+        for name in obj.labels:
+            if name not in key_of:
+                key_of[name] = label_key(name)
+                names.setdefault(key_of[name], canonical_label(name))
+    unseen: dict[str, str] = {}
+    for symbol in symbols:
+        key = label_key(symbol)
+        if key not in names and key not in unseen:
+            unseen[key] = canonical_label(symbol)
+    column = {key: k for k, key in enumerate([*names, *unseen])}
+    matrix = np.zeros((len(objects), len(column)))
+    first_unseen = len(names)
+    for row, obj in enumerate(objects):
+        if not obj.labels:
+            matrix[row, :] = 1.0 / len(column) if column else 0.0
+            continue
+        for name, probability in obj.labels.items():
+            matrix[row, column[key_of[name]]] += probability
+        matrix[row, first_unseen:] = epsilon
+    totals = matrix.sum(axis=1, keepdims=True)
+    np.divide(matrix, totals, out=matrix, where=totals > 0)
+    return LabelPosteriors(
+        names=(*names.values(), *unseen.values()), matrix=matrix, unseen=tuple(unseen.values())
+    )

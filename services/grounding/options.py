@@ -1,0 +1,45 @@
+"""The flags choosing grounding's weights and path-cost factor (``tbsnav ground`` and the service)."""
+
+from __future__ import annotations
+
+import argparse
+
+from common.errors import UserError
+from services.grounding.features import FEATURE_SETS
+from services.grounding.inference import GroundingSettings
+from services.grounding.relations import DEFAULT_FEATURE_SET
+
+__all__ = ["add_grounding_arguments", "settings_from_arguments"]
+
+
+def add_grounding_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--profile``, ``--feature-set``, ``--no-path-cost`` and ``--alpha``."""
+    parser.add_argument(
+        "--profile", metavar="NAME", help="ground with a user's trained profile (tbsnav teach)"
+    )
+    parser.add_argument(
+        "--feature-set",
+        choices=sorted(FEATURE_SETS),
+        help=f"shipped weights to use (default {DEFAULT_FEATURE_SET})",
+    )
+    parser.add_argument(
+        "--no-path-cost", action="store_true", help="leave the path-cost factor out of the joint"
+    )
+    parser.add_argument(
+        "--alpha",
+        type=float,
+        help=f"weight α of the path-cost factor (default {GroundingSettings.alpha})",
+    )
+
+
+def settings_from_arguments(args: argparse.Namespace) -> GroundingSettings:
+    """The grounding settings the flags of :func:`add_grounding_arguments` ask for."""
+    changes: dict[str, object] = {}
+    if args.no_path_cost:
+        changes["path_cost"] = False
+    if args.alpha is not None:
+        changes["alpha"] = args.alpha
+    try:
+        return GroundingSettings(**changes)  # type: ignore[arg-type]
+    except ValueError as error:
+        raise UserError(f"--alpha: {error}") from None

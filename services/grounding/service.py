@@ -1,0 +1,144 @@
+"""The grounding service: Command in, Grounding out, from the latest world and pose and planning's costs."""
+
+from __future__ import annotations
+
+import argparse
+import uuid
+from typing import Self
+
+import numpy as np
+import zenoh
+from numpy.typing import NDArray
+
+from common.bus import QueryFailed, Service
+from common.codec import Message
+from common.keys import Keys
+from common.pathcost import PathCostQuery, costs_from_fields, query_to_fields
+from common.scene import Pose
+from common.system import Participant
+from common.tbs import AstError, command_from_json
+from common.world import World, WorldError, pose_from_fields, world_from_fields
+from services.grounding.inference import GroundingError, GroundingSettings, PathCostUnavailable, ground
+from services.grounding.options import add_grounding_arguments, settings_from_arguments
+from services.grounding.relations import RelationWeights, resolve_weights
+
+__all__ = ["GroundingService"]
+
+DEFAULT_PATH_COST_TIMEOUT_S = 2.0
+"""How long a command waits for planning's path costs before it is grounded without them."""
+
+FETCH_TIMEOUT_S = 1.0
+"""How long the start waits for perception's latest world and pose."""
+
+
+class GroundingService(Service):
+    """Grounds each Command in the latest WorldModel from the latest RobotPose and publishes a Grounding."""
+
+    name = "grounding"
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        *,
+        weights: RelationWeights | None = None,
+        settings: GroundingSettings | None = None,
+        path_cost_timeout: float = DEFAULT_PATH_COST_TIMEOUT_S,
+        declaration: Participant | None = None,
+    ) -> None:
+        super().__init__(session, keys, declaration=declaration)
+        self.weights = weights or resolve_weights()
+        self.settings = settings or GroundingSettings()
+        self.path_cost_timeout = path_cost_timeout
+        self.world: World | None = None
+        self.pose: Pose | None = None
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        """The weights and path-cost flags of ``tbsnav ground``, and how long to wait for path costs."""
+        add_grounding_arguments(parser)
+        parser.add_argument(
+            "--path-cost-timeout",
+            type=float,
+            default=DEFAULT_PATH_COST_TIMEOUT_S,
+            metavar="S",
+            help=f"seconds to wait for planning's path costs (default {DEFAULT_PATH_COST_TIMEOUT_S:g})",
+        )
+
+    @classmethod
+    def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:
+        """Build the service from its flags; a bad profile or setting raises ``ValueError`` (exit 2)."""
+        if not args.path_cost_timeout > 0:
+            raise ValueError(f"--path-cost-timeout must be positive, got {args.path_cost_timeout}")
+        return cls(
+            session,
+            keys,
+            weights=resolve_weights(args.profile, args.feature_set),
+            settings=settings_from_arguments(args),
+            path_cost_timeout=args.path_cost_timeout,
+        )
+
+    def declare(self) -> None:
+        """Publish groundings; take commands, worlds and poses; ask perception and planning."""
+        self._groundings = self.publisher("grounding")
+        self._world_asker = self.asker("world")
+        self._pose_asker = self.asker("pose")
+        self._path_costs = self.asker("path_cost")
+        self.subscribe("world", self._on_world)
+        self.subscribe("pose", self._on_pose)
+        self.subscribe("command", self._on_command)
+
+    def on_start(self) -> None:
+        """Fetch perception's latest world and pose, if perception is up."""
+        for asker, handler in ((self._world_asker, self._on_world), (self._pose_asker, self._on_pose)):
+            try:
+                handler(asker.ask(timeout=FETCH_TIMEOUT_S))
+            except QueryFailed as error:
+                self.log.info("no %s at start (%s); waiting for one", asker.key, error)
+
+    def _on_world(self, message: Message) -> None:
+        try:
+            self.world = world_from_fields(message.fields)
+        except WorldError as error:
+            self.report("malformed", f"world model refused: {error}", key=self.keys.world)
+
+    def _on_pose(self, message: Message) -> None:
+        self.pose = pose_from_fields(message.fields)
+
+    def _ask_path_costs(self, world: World, pose: Pose, query: PathCostQuery) -> NDArray[np.float64]:
+        fields = query_to_fields(query, pose, uuid.uuid4().hex, world.seq)
+        try:
+            reply = self._path_costs.ask(fields, timeout=self.path_cost_timeout)
+            return costs_from_fields(reply["costs"], query)
+        except (QueryFailed, ValueError) as error:
+            raise PathCostUnavailable(f"planning: {error}") from None
+
+    def _on_command(self, message: Message) -> None:
+        command_id = message["command_id"]
+        try:
+            command = command_from_json(message["command"])
+        except AstError as error:
+            self.report(
+                "malformed", f"command refused: {error}", key=self.keys.command, command_id=command_id
+            )
+            return
+        if self.world is None:
+            self.report("no_world", "no world model yet: is perception running?", command_id=command_id)
+            return
+        if self.pose is None:
+            self.report("no_world", "no robot pose yet: is perception running?", command_id=command_id)
+            return
+        try:
+            result = ground(
+                command,
+                self.world,
+                self.pose,
+                path_costs=self._ask_path_costs,
+                settings=self.settings,
+                weights=self.weights,
+                goal_id=message.get("goal_id"),
+            )
+        except GroundingError as error:
+            self.report(error.reason, str(error), command_id=command_id)
+            return
+        self._groundings.put(result.to_message_fields(command_id, message["text"]))

@@ -1,0 +1,224 @@
+"""The grounding service over real Zenoh sessions: Command in, Grounding out; errors named, never a hang."""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+import pytest
+import zenoh
+from support import bus_flags, run_tbsnav, wait_until
+
+import schemas
+from common import codec
+from common.keys import Keys
+from common.pathcost import costs_to_fields, query_from_fields
+from common.scene import default_scene
+from common.tbs import command_to_json, parse
+from common.world import World, pose_to_fields, world_from_scene, world_to_fields
+from services.grounding.service import GroundingService
+
+pytestmark = pytest.mark.integration
+
+
+class Inbox:
+    """Every message on a key, decoded, queued for the test to wait on."""
+
+    def __init__(self, session: zenoh.Session, key: str, schema: str) -> None:
+        self.messages: queue.Queue = queue.Queue()
+        self._subscriber = session.declare_subscriber(
+            key, lambda sample: self.messages.put(codec.decode(sample.payload.to_bytes(), schema))
+        )
+
+    def next(self, where: Callable = lambda message: True, timeout: float = 10.0):
+        """The next message satisfying ``where``; fails the test after ``timeout`` seconds."""
+
+        def take():
+            while True:
+                try:
+                    message = self.messages.get_nowait()
+                except queue.Empty:
+                    return None
+                if where(message):
+                    return message
+
+        return wait_until(take, timeout=timeout, what="a matching message")
+
+
+class Bus:
+    """The test's side of the bus: it plays perception and the gateway, and listens to grounding."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
+        self.session = session
+        self.keys = keys
+        self.groundings = Inbox(session, keys.grounding, schemas.GROUNDING)
+        self.errors = Inbox(session, keys.error("grounding"), schemas.SERVICE_ERROR)
+
+    def put(self, key: str, schema: str, fields: dict, source: str) -> None:
+        """Publish one message."""
+        self.session.put(key, codec.encode(schema, fields, source=source))
+
+    def world(self, world: World) -> None:
+        """Publish a world model as perception does."""
+        self.put(self.keys.world, schemas.WORLD_MODEL, world_to_fields(world), "perception")
+
+    def pose(self, pose) -> None:
+        """Publish the robot's pose as perception does."""
+        self.put(self.keys.pose, schemas.ROBOT_POSE, pose_to_fields(pose), "perception")
+
+    def command(self, text: str, command_id: str) -> None:
+        """Publish a parsed command as the gateway does."""
+        fields = {
+            "command_id": command_id,
+            "client": "test",
+            "text": text,
+            "command": command_to_json(parse(text)),
+        }
+        self.put(self.keys.command, schemas.COMMAND, fields, "gateway")
+
+
+@contextmanager
+def serving(session: zenoh.Session, keys: Keys, **options) -> Iterator[GroundingService]:
+    """A GroundingService serving in a thread until the block ends."""
+    service = GroundingService(session, keys, **options)
+    service.start()
+    stop = threading.Event()
+    worker = threading.Thread(target=service.serve, args=(stop,), daemon=True)
+    worker.start()
+    try:
+        yield service
+    finally:
+        stop.set()
+        worker.join(timeout=10)
+        service.stop()
+
+
+def alive(session: zenoh.Session, keys: Keys) -> bool:
+    """Whether the grounding service's liveliness token is visible."""
+    return any(True for _ in session.liveliness().get(keys.alive("grounding"), timeout=1.0))
+
+
+@pytest.fixture
+def bus(session_factory, keys) -> Bus:
+    """The test's bus session."""
+    return Bus(session_factory(), keys)
+
+
+def test_a_command_before_any_world_is_answered_with_no_world(session_factory, keys, bus) -> None:
+    """No perception anywhere: the command gets a ServiceError naming no_world and its id, at once."""
+    with serving(session_factory(), keys):
+        wait_until(lambda: alive(bus.session, keys), what="the grounding service alive")
+        bus.command("navigate to the car left of the grass", "c-early")
+        error = bus.errors.next(lambda m: m["command_id"] == "c-early")
+        assert error["reason"] == "no_world" and "perception" in error["message"]
+
+
+def test_world_pose_and_command_give_a_grounding_with_the_planners_costs(session_factory, keys, bus) -> None:
+    """With a planner answering path costs the Grounding carries the command id and the factor is on."""
+    asked = []
+
+    def planner(query: zenoh.Query) -> None:
+        request = codec.decode(query.payload.to_bytes(), schemas.PATH_COST_REQUEST)
+        cost_query = query_from_fields(request.fields)
+        asked.append(cost_query)
+        rows = [[10.0 + k] * cost_query.shape[1] for k in range(cost_query.shape[0])]
+        reply = {"request_id": request["request_id"], "costs": costs_to_fields(rows), "world_seq": 0}
+        query.reply(query.key_expr, codec.encode(schemas.PATH_COST_REPLY, reply, source="planning"))
+
+    planning = session_factory()
+    queryable = planning.declare_queryable(keys.path_cost, planner)
+    scene = default_scene()
+    try:
+        with serving(session_factory(), keys) as service:
+            wait_until(lambda: alive(bus.session, keys), what="the grounding service alive")
+            bus.world(world_from_scene(scene, seq=3))
+            bus.pose(scene.robot)
+            wait_until(
+                lambda: service.world is not None and service.pose is not None, what="world and pose taken"
+            )
+            text = "navigate to the car right of the grass"
+            bus.command(text, "c-1")
+            grounding = bus.groundings.next(lambda m: m["command_id"] == "c-1")
+            assert grounding["goal"]["id"] == "18"
+            assert grounding["path_cost_factor"] is True
+            assert grounding["world_seq"] == 3 and grounding["text"] == text
+            assert asked and "18" in asked[-1].goals
+    finally:
+        queryable.undeclare()
+
+
+def test_without_planning_the_grounding_comes_without_the_factor(session_factory, keys, bus) -> None:
+    """Nobody answers path costs: the command is grounded anyway, with a warning, well within the timeout."""
+    scene = default_scene()
+    with serving(session_factory(), keys, path_cost_timeout=1.0) as service:
+        wait_until(lambda: alive(bus.session, keys), what="the grounding service alive")
+        bus.world(world_from_scene(scene))
+        bus.pose(scene.robot)
+        wait_until(
+            lambda: service.world is not None and service.pose is not None, what="world and pose taken"
+        )
+        started = time.monotonic()
+        bus.command("navigate to the building left of the fire hydrant", "c-2")
+        grounding = bus.groundings.next(lambda m: m["command_id"] == "c-2")
+        assert time.monotonic() - started < 5
+        assert grounding["goal"]["id"] == "5" and grounding["path_cost_factor"] is False
+        assert grounding["confidence"] == "low"
+        assert any("without the path-cost factor" in w for w in grounding["warnings"])
+        assert any("FireHydrant" in w for w in grounding["warnings"])
+
+
+def test_an_empty_world_and_a_bad_world_are_reported(session_factory, keys, bus) -> None:
+    """An empty world answers empty_world for the command; a world with a duplicate id is malformed."""
+    with serving(session_factory(), keys) as service:
+        wait_until(lambda: alive(bus.session, keys), what="the grounding service alive")
+        bus.world(World(objects=(), bounds=(0.0, 0.0, 10.0, 10.0)))
+        bus.pose(default_scene().robot)
+        wait_until(
+            lambda: service.world is not None and service.pose is not None, what="world and pose taken"
+        )
+        bus.command("navigate to a car", "c-3")
+        assert bus.errors.next(lambda m: m["command_id"] == "c-3")["reason"] == "empty_world"
+        fields = world_to_fields(world_from_scene(default_scene()))
+        fields["objects"].append(dict(fields["objects"][0]))
+        bus.put(keys.world, schemas.WORLD_MODEL, fields, "perception")
+        refused = bus.errors.next(lambda m: m["reason"] == "malformed")
+        assert "duplicate id" in refused["message"]
+
+
+def test_the_latest_world_is_fetched_at_start(session_factory, keys, bus) -> None:
+    """Perception already up: the service asks it for the world and pose before it is alive."""
+    scene = default_scene()
+    perception = session_factory()
+    world_fields = world_to_fields(world_from_scene(scene, seq=9))
+    answers = [
+        perception.declare_queryable(
+            keys.world,
+            lambda q: q.reply(
+                q.key_expr, codec.encode(schemas.WORLD_MODEL, world_fields, source="perception")
+            ),
+        ),
+        perception.declare_queryable(
+            keys.pose,
+            lambda q: q.reply(
+                q.key_expr, codec.encode(schemas.ROBOT_POSE, pose_to_fields(scene.robot), source="perception")
+            ),
+        ),
+    ]
+    try:
+        with serving(session_factory(), keys, path_cost_timeout=0.5) as service:
+            assert service.world is not None and service.world.seq == 9 and service.pose == scene.robot
+    finally:
+        for answer in answers:
+            answer.undeclare()
+
+
+def test_the_service_refuses_a_missing_profile(router_endpoint, keys, tmp_path) -> None:
+    """`tbsnav grounding --profile X` without trained weights: one line and exit 2."""
+    result = run_tbsnav(
+        ["grounding", *bus_flags(router_endpoint, keys.robot), "--profile", str(tmp_path / "x")]
+    )
+    assert result.returncode == 2
+    assert "has no trained weights" in result.stderr and "Traceback" not in result.stderr

@@ -33,7 +33,7 @@ class DemoStep:
 DEMO_SCRIPT: tuple[DemoStep, ...] = (
     DemoStep("Navigate to Building right of Traffic Cone", "ok", "Table I of the paper: object 9"),
     DemoStep("Navigate to the car behnid the grass", "error", "a typo: the reply points at it"),
-    DemoStep("Navigate to the car near the grass", "clarify", "several cars are near the grass"),
+    DemoStep("Navigate to the car", "clarify", "there are five cars"),
     DemoStep("the first one", "ok", "the answer to the question"),
     DemoStep(
         "Navigate covertly around the building to the car left of the fire hydrant",

@@ -16,10 +16,12 @@ __all__ = [
     "convex_envelope",
     "distance",
     "nearest_axis",
+    "nearest_principal_axes",
     "nearest_vertex_distance",
     "pca_axes",
     "point_distance",
     "polygon_area",
+    "principal_axes",
     "to_shapely",
 ]
 
@@ -82,38 +84,72 @@ def centroid(polygon: ArrayLike) -> NDArray[np.float64]:
     return np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6.0 * area)
 
 
-def pca_axes(polygon: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Return the unit primary and secondary axes of the polygon's area (second moments).
+def principal_axes(
+    vertices: ArrayLike, starts: ArrayLike, counts: ArrayLike, centres: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Unit primary and secondary axes of many convex polygons at once, from their area second moments.
 
-    The axes come from the covariance of the filled convex envelope, not of its
-    vertices, so a rectangle's axes are its sides whatever vertices describe it.
-    The primary axis is the direction of largest spread. Signs are fixed so that
-    the primary axis has a non-negative x (or +y when vertical) and the secondary
-    axis is the primary turned 90° counter-clockwise. A square has no preferred
-    axis: the result is then one of its valid axis pairs.
+    Polygon ``k`` is ``vertices[starts[k] : starts[k] + counts[k]]`` (at least
+    3 vertices, in order, not closed) with area centroid ``centres[k]``. The
+    axes come from the filled polygon, not its vertices, so a rectangle's axes
+    are its sides whatever vertices describe it. Each primary axis has a
+    non-negative x (+y when vertical); each secondary axis is its primary
+    turned 90° counter-clockwise. A square has no preferred axis: one of its
+    valid pairs is returned. Returns two ``(n, 2)`` arrays.
+    """
+    points = np.asarray(vertices, dtype=np.float64)
+    first = np.asarray(starts, dtype=np.intp)
+    sizes = np.asarray(counts, dtype=np.intp)
+    owner = np.repeat(np.arange(len(first)), sizes)
+    position = np.arange(len(points)) - np.repeat(first, sizes)
+    a = points - np.asarray(centres, dtype=np.float64)[owner]
+    b = a[np.repeat(first, sizes) + (position + 1) % sizes[owner]]
+    # Triangles fanned at the centroid. The true moments are sxx/12, syy/12 and sxy/24, so
+    # tan 2θ = 2·cov_xy / (cov_xx − cov_yy) = sxy / (sxx − syy).
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    sxx = np.add.reduceat(cross * (a[:, 0] ** 2 + a[:, 0] * b[:, 0] + b[:, 0] ** 2), first)
+    syy = np.add.reduceat(cross * (a[:, 1] ** 2 + a[:, 1] * b[:, 1] + b[:, 1] ** 2), first)
+    sxy = np.add.reduceat(
+        cross * (2 * a[:, 0] * a[:, 1] + a[:, 0] * b[:, 1] + b[:, 0] * a[:, 1] + 2 * b[:, 0] * b[:, 1]), first
+    )
+    angle = 0.5 * np.arctan2(sxy, sxx - syy)
+    primary = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    # arctan2 returns (−π, π], so the angle lies in (−π/2, π/2] and x ≥ 0 already; at exactly π/2, +y.
+    secondary = np.stack([-primary[:, 1], primary[:, 0]], axis=1)
+    return primary, secondary
+
+
+def nearest_principal_axes(
+    primary: ArrayLike, secondary: ArrayLike, directions: ArrayLike
+) -> NDArray[np.float64]:
+    """For each row, the signed axis (±primary or ±secondary) closest in angle to ``directions[k]``."""
+    primary = np.asarray(primary, dtype=np.float64)
+    secondary = np.asarray(secondary, dtype=np.float64)
+    directions = np.asarray(directions, dtype=np.float64)
+    along_primary = (primary * directions).sum(axis=1)
+    along_secondary = (secondary * directions).sum(axis=1)
+    use_primary = np.abs(along_primary) >= np.abs(along_secondary)
+    chosen = np.where(use_primary[:, None], primary, secondary)
+    signs = np.where(use_primary, np.sign(along_primary), np.sign(along_secondary))
+    return chosen * np.where(signs == 0, 1.0, signs)[:, None]
+
+
+def pca_axes(polygon: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return the unit primary and secondary axes of the polygon's convex envelope.
+
+    As :func:`principal_axes` for one polygon. A degenerate polygon (a
+    segment) gets the segment's direction as its primary axis.
     """
     hull = convex_envelope(polygon)
-    center = centroid(hull)
     if len(hull) < 3:
-        spread = hull - center
-        cov = spread.T @ spread
-    else:
-        # Second moments of the filled polygon from its triangles fanned at the centroid.
-        a = hull - center
-        b = np.roll(a, -1, axis=0)
-        cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-        sxx = (cross * (a[:, 0] ** 2 + a[:, 0] * b[:, 0] + b[:, 0] ** 2)).sum() / 12.0
-        syy = (cross * (a[:, 1] ** 2 + a[:, 1] * b[:, 1] + b[:, 1] ** 2)).sum() / 12.0
-        sxy = (
-            cross * (2 * a[:, 0] * a[:, 1] + a[:, 0] * b[:, 1] + b[:, 0] * a[:, 1] + 2 * b[:, 0] * b[:, 1])
-        ).sum() / 24.0
-        cov = np.array([[sxx, sxy], [sxy, syy]])
-    eigenvalues, eigenvectors = np.linalg.eigh(cov)
-    primary = eigenvectors[:, int(np.argmax(eigenvalues))]
-    if primary[0] < -1e-12 or (abs(primary[0]) <= 1e-12 and primary[1] < 0):
-        primary = -primary
-    secondary = np.array([-primary[1], primary[0]])
-    return primary, secondary
+        spread = hull - hull.mean(axis=0)
+        eigenvalues, eigenvectors = np.linalg.eigh(spread.T @ spread)
+        primary = eigenvectors[:, int(np.argmax(eigenvalues))]
+        if primary[0] < -1e-12 or (abs(primary[0]) <= 1e-12 and primary[1] < 0):
+            primary = -primary
+        return primary, np.array([-primary[1], primary[0]])
+    primary, secondary = principal_axes(hull, [0], [len(hull)], centroid(hull)[None, :])
+    return primary[0], secondary[0]
 
 
 def nearest_axis(polygon: ArrayLike, direction: ArrayLike) -> NDArray[np.float64]:
@@ -127,8 +163,7 @@ def nearest_axis(polygon: ArrayLike, direction: ArrayLike) -> NDArray[np.float64
     if norm == 0:
         raise ValueError("direction must be non-zero")
     primary, secondary = pca_axes(polygon)
-    candidates = np.stack([primary, -primary, secondary, -secondary])
-    return candidates[int(np.argmax(candidates @ (d / norm)))]
+    return nearest_principal_axes(primary[None, :], secondary[None, :], (d / norm)[None, :])[0]
 
 
 def nearest_vertex_distance(polygon: ArrayLike, point: ArrayLike) -> float:

@@ -10,6 +10,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
+from common.geometry import nearest_principal_axes, principal_axes
 from common.scene import Pose, SceneObject
 
 __all__ = [
@@ -225,30 +226,12 @@ def _reference_axes(
 def _nearest_pca_axes(
     geometry: WorldGeometry, references: NDArray[np.intp], directions: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """:func:`common.geometry.nearest_axis` for many polygons at once (second moments of the envelopes)."""
-    vertices, owner, group_starts = _reference_vertices(geometry, references)
-    counts = geometry.counts[references]
-    position = np.arange(len(vertices)) - group_starts[owner]
-    a = vertices - geometry.centres[references][owner]
-    b = a[group_starts[owner] + (position + 1) % counts[owner]]
-    # Triangles fanned at the centroid: sxx, syy carry a factor 12 and sxy 24, so 2·cov_xy / (cov_xx - cov_yy)
-    # is sxy / (sxx - syy).
-    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    sxx = np.add.reduceat(cross * (a[:, 0] ** 2 + a[:, 0] * b[:, 0] + b[:, 0] ** 2), group_starts)
-    syy = np.add.reduceat(cross * (a[:, 1] ** 2 + a[:, 1] * b[:, 1] + b[:, 1] ** 2), group_starts)
-    sxy = np.add.reduceat(
-        cross * (2 * a[:, 0] * a[:, 1] + a[:, 0] * b[:, 1] + b[:, 0] * a[:, 1] + 2 * b[:, 0] * b[:, 1]),
-        group_starts,
+    """:func:`common.geometry.nearest_axis` for many polygons at once."""
+    vertices, _, group_starts = _reference_vertices(geometry, references)
+    primary, secondary = principal_axes(
+        vertices, group_starts, geometry.counts[references], geometry.centres[references]
     )
-    angle = 0.5 * np.arctan2(sxy, sxx - syy)
-    primary = np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    secondary = np.stack([-primary[:, 1], primary[:, 0]], axis=1)
-    along_primary = (primary * directions).sum(axis=1)
-    along_secondary = (secondary * directions).sum(axis=1)
-    use_primary = np.abs(along_primary) >= np.abs(along_secondary)
-    chosen = np.where(use_primary[:, None], primary, secondary)
-    signs = np.where(use_primary, np.sign(along_primary), np.sign(along_secondary))
-    return chosen * np.where(signs == 0, 1.0, signs)[:, None]
+    return nearest_principal_axes(primary, secondary, directions)
 
 
 def pair_geometry(

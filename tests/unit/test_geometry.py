@@ -15,10 +15,12 @@ from common.geometry import (
     convex_envelope,
     distance,
     nearest_axis,
+    nearest_principal_axes,
     nearest_vertex_distance,
     pca_axes,
     point_distance,
     polygon_area,
+    principal_axes,
 )
 
 pytestmark = pytest.mark.unit
@@ -92,3 +94,18 @@ def test_containment_includes_the_boundary():
 def test_pca_primary_axis_follows_the_long_side(angle, width, height, cx):
     primary, _ = pca_axes(rotated_rectangle(cx, 0, width, height, angle))
     assert abs(primary @ [math.cos(angle), math.sin(angle)]) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_principal_axes_of_many_polygons_match_one_at_a_time():
+    rectangles = [rotated_rectangle(i, -i, 2 + i, 1, math.radians(25 * i)) for i in range(6)]
+    hulls = [convex_envelope(r) for r in rectangles]
+    counts = [len(h) for h in hulls]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    centres = np.array([centroid(h) for h in hulls])
+    primary, secondary = principal_axes(np.concatenate(hulls), starts, counts, centres)
+    directions = np.array([[1.0, 0.3], [0.0, -1.0], [-1.0, 0.0], [0.2, 1.0], [1.0, 1.0], [-0.5, -1.0]])
+    nearest = nearest_principal_axes(primary, secondary, directions / np.hypot(*directions.T)[:, None])
+    for k, rectangle in enumerate(rectangles):
+        one_primary, one_secondary = pca_axes(rectangle)
+        assert np.allclose(primary[k], one_primary) and np.allclose(secondary[k], one_secondary)
+        assert np.allclose(nearest[k], nearest_axis(rectangle, directions[k]))

@@ -10,19 +10,10 @@ from typing import Any
 
 from common.geometry import centroid
 from common.scene import Pose, Scene
+from common.world import world_from_scene
 from services.grounding.dataset import DatasetError, append_example, example_document
 
 __all__ = ["TeachSession", "render_scene", "scene_listing"]
-
-_COLOURS = {
-    "Building": "#d9534f",
-    "Car": "#e377c2",
-    "TrafficCone": "#ff7f0e",
-    "FireHydrant": "#bcbd22",
-    "Grass": "#8fd18f",
-    "Asphalt": "#9e9e9e",
-    "Concrete": "#cfcfcf",
-}
 
 
 def _label_text(labels: dict[str, float] | Any) -> str:
@@ -61,53 +52,14 @@ def render_scene(
 
     ``highlight`` ids are outlined thickly (e.g. the answer of an example).
     """
-    import matplotlib
+    from common.pictures import draw_robot, draw_world, new_figure, save
 
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
-    from matplotlib.patches import Polygon as Patch
-
-    robot = robot or scene.robot
-    figure, axes = plt.subplots(figsize=(7, 7))
-    try:
-        for obj in scene.objects:
-            label = obj.most_likely_label()
-            colour = _COLOURS.get(label or "", "#ffffff")
-            chosen = obj.id in highlight
-            axes.add_patch(
-                Patch(
-                    obj.points,
-                    closed=True,
-                    facecolor=colour,
-                    edgecolor="#1f3fbf" if chosen else "black",
-                    linewidth=3.0 if chosen else 0.8,
-                    alpha=0.85,
-                )
-            )
-            cx, cy = centroid(obj.points)
-            axes.annotate(
-                obj.id, (cx, cy), ha="center", va="center", fontsize=9, fontweight="bold", color="black"
-            )
-        arrow = 1.5
-        axes.annotate(
-            "",
-            xy=(robot.x + arrow * math.cos(robot.yaw), robot.y + arrow * math.sin(robot.yaw)),
-            xytext=(robot.x, robot.y),
-            arrowprops={"arrowstyle": "-|>", "color": "#1f3fbf", "lw": 2},
-        )
-        axes.plot([robot.x], [robot.y], "o", color="#1f3fbf")
-        xmin, ymin, xmax, ymax = scene.planning_bounds()
-        axes.set_xlim(xmin, xmax)
-        axes.set_ylim(ymin, ymax)
-        axes.set_aspect("equal")
-        axes.grid(True, linewidth=0.3)
-        axes.set_title(title or "numbered objects; the robot is the blue arrow")
-        out = Path(path)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        figure.savefig(out, dpi=110, bbox_inches="tight")
-    finally:
-        plt.close(figure)
-    return out
+    figure, (axes,) = new_figure(1, 7.0)
+    draw_world(axes, world_from_scene(scene), highlight=highlight)
+    draw_robot(axes, robot or scene.robot)
+    axes.grid(True, linewidth=0.3)
+    axes.set_title(title or "numbered objects; the robot is the arrow", fontsize=9)
+    return save(figure, path)
 
 
 @dataclass

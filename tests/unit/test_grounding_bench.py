@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import importlib
-import sys
 
 import pytest
-from support import REPO
 
 from common.tbs import parse
 from common.world import world_from_scene
@@ -18,9 +16,7 @@ pytestmark = pytest.mark.unit
 
 @pytest.fixture(scope="module")
 def bench():
-    """bench/bench_grounding.py (bench/ is not an installed package: it is found from the repo root)."""
-    if str(REPO) not in sys.path:
-        sys.path.insert(0, str(REPO))
+    """bench/bench_grounding.py (not installed; pytest's ``pythonpath`` puts the repo root on the path)."""
     return importlib.import_module("bench.bench_grounding")
 
 

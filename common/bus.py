@@ -389,6 +389,9 @@ class Service(Node):
     the queue is drained, then :meth:`on_stop`, then the publishers.
     """
 
+    follow_timeout_s: float = 1.0
+    """How long :meth:`start` waits for the latest value of each followed key."""
+
     def __init__(
         self,
         session: zenoh.Session,
@@ -401,6 +404,7 @@ class Service(Node):
         self._inbox: queue.Queue[_Work] = queue.Queue(maxsize=queue_size)
         self._inputs: list[Any] = []
         self._timers: list[_Timer] = []
+        self._follows: list[tuple[Asker, Callable[[Message], None]]] = []
         self._token: Any = None
         self._error_publisher = Publisher(session, keys.error(self.name), schemas.SERVICE_ERROR, self.name)
 
@@ -484,6 +488,18 @@ class Service(Node):
             self._enqueue(work, received, responder)
 
         self._inputs.append(self.session.declare_queryable(key, on_query))
+
+    def follow(self, key_name: str, handler: Callable[[Message], None]) -> None:
+        """Subscribe a latest-value topic (the world, the pose) and fetch its current value at start.
+
+        Once everything is declared, :meth:`start` asks the key's answerer for
+        the latest message (the declaration must list the key under ``asks``)
+        and hands it to ``handler``, so a late-joining service needs no
+        republish; if nobody answers within ``follow_timeout_s`` the service
+        starts anyway and waits for the next message.
+        """
+        self.subscribe(key_name, handler)
+        self._follows.append((self.asker(key_name), handler))
 
     def watch_liveliness(self, handler: Callable[[str, bool], None]) -> None:
         """Follow the robot's liveliness tokens: ``handler(service, alive)`` runs on the worker.
@@ -583,8 +599,13 @@ class Service(Node):
 
     # -- lifecycle --
     def start(self) -> None:
-        """Declare everything, run :meth:`on_start`, then declare the liveliness token."""
+        """Declare everything, fetch what is followed, run :meth:`on_start`, then declare the token."""
         self.declare()
+        for asker, handler in self._follows:
+            try:
+                handler(asker.ask(timeout=self.follow_timeout_s))
+            except QueryFailed as error:
+                self.log.info("no answer on %s at start (%s); waiting for a message", asker.key, error.reason)
         self.on_start()
         self._token = self.session.liveliness().declare_token(self.keys.alive(self.name))
         self.log.info("alive as %s", self.keys.alive(self.name))

@@ -4,16 +4,23 @@ from __future__ import annotations
 
 import json
 import os
+import queue
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import zenoh
+
+from common import codec
+from common.bus import Service
+from common.codec import Message
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -57,6 +64,49 @@ def wait_until(condition: Callable[[], T], timeout: float = 10.0, what: str = "c
             raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
         time.sleep(delay)  # polling interval of a deadline-bounded wait, not synchronisation
         delay = min(delay * 2, 0.1)
+
+
+class Inbox:
+    """Every message on a key, decoded and validated, queued for the test to wait on."""
+
+    def __init__(self, session: zenoh.Session, key: str, schema: str) -> None:
+        self.messages: queue.Queue[Message] = queue.Queue()
+        self._subscriber = session.declare_subscriber(
+            key, lambda sample: self.messages.put(codec.decode(sample.payload.to_bytes(), schema))
+        )
+
+    def next(
+        self, where: Callable[[Message], Any] = lambda message: True, *, timeout: float = 20.0
+    ) -> Message:
+        """The next message satisfying ``where`` (others are dropped); fails the test after ``timeout``."""
+        return wait_until(lambda: self._take(where), timeout=timeout, what="a matching message")
+
+    def _take(self, where: Callable[[Message], Any]) -> Message | None:
+        while True:
+            try:
+                message = self.messages.get_nowait()
+            except queue.Empty:
+                return None
+            if where(message):
+                return message
+
+
+ServiceT = TypeVar("ServiceT", bound=Service)
+
+
+@contextmanager
+def serving(service: ServiceT) -> Iterator[ServiceT]:
+    """Start a service, serve it on a thread until the block ends, then stop it as SIGTERM would."""
+    service.start()
+    stop = threading.Event()
+    worker = threading.Thread(target=service.serve, args=(stop,), daemon=True)
+    worker.start()
+    try:
+        yield service
+    finally:
+        stop.set()
+        worker.join(timeout=10)
+        service.stop()
 
 
 def bus_flags(endpoint: str, robot: str) -> list[str]:

@@ -10,7 +10,7 @@ from typing import Any, Self
 
 import zenoh
 
-from common.bus import QueryFailed, Responder, Service, service_main
+from common.bus import Responder, Service, service_main
 from common.codec import Message, MessageError
 from common.keys import Keys
 from common.scene import Pose
@@ -73,21 +73,14 @@ class GatewayService(Service):
 
     def declare(self) -> None:
         self.commands = self.publisher("command")
-        self.subscribe("world", self.on_world)
-        self.subscribe("pose", self.on_pose)
+        self.follow("world", self.on_world)
+        self.follow("pose", self.on_pose)
         self.subscribe("grounding", self.on_grounding)
         self.subscribe("plan", self.on_plan)
         self.subscribe("error_all", self.on_error)
         self.watch_liveliness(self.on_liveliness)
         self.answer("gateway_command", self.on_request, envelope=False, on_malformed=self.malformed_reply)
         self.every(_TICK_S, self.on_tick)
-
-    def on_start(self) -> None:
-        for key, handler in (("world", self.on_world), ("pose", self.on_pose)):
-            try:
-                handler(self.asker(key).ask(timeout=1.0))
-            except QueryFailed as error:
-                self.log.info("no %s yet (%s); waiting for one", key, error)
 
     def on_stop(self) -> None:
         self._send(self.conversation.abandon("the gateway is shutting down"))

@@ -27,7 +27,6 @@ __all__ = ["GroundingService"]
 DEFAULT_PATH_COST_TIMEOUT_S = 2.0
 """How long a command waits for planning's path costs before it is grounded without them."""
 
-FETCH_TIMEOUT_S = 1.0
 """How long the start waits for perception's latest world and pose."""
 
 
@@ -81,20 +80,10 @@ class GroundingService(Service):
     def declare(self) -> None:
         """Publish groundings; take commands, worlds and poses; ask perception and planning."""
         self._groundings = self.publisher("grounding")
-        self._world_asker = self.asker("world")
-        self._pose_asker = self.asker("pose")
         self._path_costs = self.asker("path_cost")
-        self.subscribe("world", self._on_world)
-        self.subscribe("pose", self._on_pose)
+        self.follow("world", self._on_world)
+        self.follow("pose", self._on_pose)
         self.subscribe("command", self._on_command)
-
-    def on_start(self) -> None:
-        """Fetch perception's latest world and pose, if perception is up."""
-        for asker, handler in ((self._world_asker, self._on_world), (self._pose_asker, self._on_pose)):
-            try:
-                handler(asker.ask(timeout=FETCH_TIMEOUT_S))
-            except QueryFailed as error:
-                self.log.info("no %s at start (%s); waiting for one", asker.key, error)
 
     def _on_world(self, message: Message) -> None:
         try:

@@ -13,7 +13,7 @@ from typing import Any, Self
 import numpy as np
 import zenoh
 
-from common.bus import QueryFailed, ReplyError, Responder, Service, service_main
+from common.bus import ReplyError, Responder, Service, service_main
 from common.codec import Message
 from common.keys import Keys
 from common.pathcost import costs_to_fields, query_from_fields
@@ -27,9 +27,6 @@ from services.planning.pathcost import path_costs
 from services.planning.planner import PlannedPath, Planner
 
 __all__ = ["ActivePlan", "PlanningService", "main"]
-
-START_QUERY_TIMEOUT_S = 1.0
-"""How long the service waits at start for perception's latest world and pose."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +46,6 @@ class PlanningService(Service):
     """Planning: plans each grounding, answers path costs and cost maps, replans when the world changes."""
 
     name = "planning"
-    start_timeout_s = START_QUERY_TIMEOUT_S
 
     def __init__(self, session: zenoh.Session, keys: Keys, planner: Planner | None = None) -> None:
         super().__init__(session, keys)
@@ -81,20 +77,10 @@ class PlanningService(Service):
         """Plan publisher; grounding, world and pose subscriptions; path-cost and cost-map answers."""
         self.plans = self.publisher("plan")
         self.subscribe("grounding", self.on_grounding)
-        self.subscribe("world", self.on_world)
-        self.subscribe("pose", self.on_pose)
+        self.follow("world", self.on_world)
+        self.follow("pose", self.on_pose)
         self.answer("path_cost", self.on_path_cost)
         self.answer("costmap", self.on_costmap)
-        self._ask_world = self.asker("world")
-        self._ask_pose = self.asker("pose")
-
-    def on_start(self) -> None:
-        """Fetch perception's latest world and pose; go on without them if it is not up yet."""
-        for asker, handler in ((self._ask_world, self.on_world), (self._ask_pose, self.on_pose)):
-            try:
-                handler(asker.ask(timeout=self.start_timeout_s))
-            except QueryFailed as error:
-                self.log.info("no answer at start from %s (%s); waiting for it", asker.key, error.reason)
 
     # -- inputs --
     def on_world(self, message: Message) -> None:

@@ -5,14 +5,13 @@ from __future__ import annotations
 import queue
 import signal
 import sys
-import threading
 from collections.abc import Callable, Iterator
 
 import msgpack
 import pytest
 import zenoh
 from echo_service import EchoService
-from support import REPO, bus_flags, stop_process, wait_until
+from support import REPO, bus_flags, serving, stop_process, wait_until
 
 import schemas
 from common import codec
@@ -65,15 +64,8 @@ def next_event(events: queue.Queue, timeout: float = 10.0):
 @pytest.fixture
 def running_echo(session_factory: Callable[[], zenoh.Session], keys: Keys) -> Iterator[EchoService]:
     """An EchoService serving on its own session in a thread; stopped at the end of the test."""
-    service = EchoService(session_factory(), keys)
-    service.start()
-    stop = threading.Event()
-    worker = threading.Thread(target=service.serve, args=(stop,), daemon=True)
-    worker.start()
-    yield service
-    stop.set()
-    worker.join(timeout=10)
-    service.stop()
+    with serving(EchoService(session_factory(), keys)) as service:
+        yield service
 
 
 def test_typed_messages_cross_and_validate(session_factory, keys):

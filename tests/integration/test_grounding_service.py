@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import queue
-import threading
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 
 import pytest
 import zenoh
-from support import bus_flags, run_tbsnav, wait_until
+from support import Inbox, bus_flags, run_tbsnav, serving, wait_until
 
 import schemas
 from common import codec
@@ -22,30 +18,6 @@ from common.world import World, pose_to_fields, world_from_scene, world_to_field
 from services.grounding.service import GroundingService
 
 pytestmark = pytest.mark.integration
-
-
-class Inbox:
-    """Every message on a key, decoded, queued for the test to wait on."""
-
-    def __init__(self, session: zenoh.Session, key: str, schema: str) -> None:
-        self.messages: queue.Queue = queue.Queue()
-        self._subscriber = session.declare_subscriber(
-            key, lambda sample: self.messages.put(codec.decode(sample.payload.to_bytes(), schema))
-        )
-
-    def next(self, where: Callable = lambda message: True, timeout: float = 10.0):
-        """The next message satisfying ``where``; fails the test after ``timeout`` seconds."""
-
-        def take():
-            while True:
-                try:
-                    message = self.messages.get_nowait()
-                except queue.Empty:
-                    return None
-                if where(message):
-                    return message
-
-        return wait_until(take, timeout=timeout, what="a matching message")
 
 
 class Bus:
@@ -80,22 +52,6 @@ class Bus:
         self.put(self.keys.command, schemas.COMMAND, fields, "gateway")
 
 
-@contextmanager
-def serving(session: zenoh.Session, keys: Keys, **options) -> Iterator[GroundingService]:
-    """A GroundingService serving in a thread until the block ends."""
-    service = GroundingService(session, keys, **options)
-    service.start()
-    stop = threading.Event()
-    worker = threading.Thread(target=service.serve, args=(stop,), daemon=True)
-    worker.start()
-    try:
-        yield service
-    finally:
-        stop.set()
-        worker.join(timeout=10)
-        service.stop()
-
-
 def alive(session: zenoh.Session, keys: Keys) -> bool:
     """Whether the grounding service's liveliness token is visible."""
     return any(True for _ in session.liveliness().get(keys.alive("grounding"), timeout=1.0))
@@ -109,7 +65,7 @@ def bus(session_factory, keys) -> Bus:
 
 def test_a_command_before_any_world_is_answered_with_no_world(session_factory, keys, bus) -> None:
     """No perception anywhere: the command gets a ServiceError naming no_world and its id, at once."""
-    with serving(session_factory(), keys):
+    with serving(GroundingService(session_factory(), keys)):
         wait_until(lambda: alive(bus.session, keys), what="the grounding service alive")
         bus.command("navigate to the car left of the grass", "c-early")
         error = bus.errors.next(lambda m: m["command_id"] == "c-early")
@@ -132,7 +88,7 @@ def test_world_pose_and_command_give_a_grounding_with_the_planners_costs(session
     queryable = planning.declare_queryable(keys.path_cost, planner)
     scene = default_scene()
     try:
-        with serving(session_factory(), keys) as service:
+        with serving(GroundingService(session_factory(), keys)) as service:
             wait_until(lambda: alive(bus.session, keys), what="the grounding service alive")
             bus.world(world_from_scene(scene, seq=3))
             bus.pose(scene.robot)
@@ -153,7 +109,7 @@ def test_world_pose_and_command_give_a_grounding_with_the_planners_costs(session
 def test_without_planning_the_grounding_comes_without_the_factor(session_factory, keys, bus) -> None:
     """Nobody answers path costs: the command is grounded anyway, with a warning, well within the timeout."""
     scene = default_scene()
-    with serving(session_factory(), keys, path_cost_timeout=1.0) as service:
+    with serving(GroundingService(session_factory(), keys, path_cost_timeout=1.0)) as service:
         wait_until(lambda: alive(bus.session, keys), what="the grounding service alive")
         bus.world(world_from_scene(scene))
         bus.pose(scene.robot)
@@ -172,7 +128,7 @@ def test_without_planning_the_grounding_comes_without_the_factor(session_factory
 
 def test_an_empty_world_and_a_bad_world_are_reported(session_factory, keys, bus) -> None:
     """An empty world answers empty_world for the command; a world with a duplicate id is malformed."""
-    with serving(session_factory(), keys) as service:
+    with serving(GroundingService(session_factory(), keys)) as service:
         wait_until(lambda: alive(bus.session, keys), what="the grounding service alive")
         bus.world(World(objects=(), bounds=(0.0, 0.0, 10.0, 10.0)))
         bus.pose(default_scene().robot)
@@ -208,7 +164,7 @@ def test_the_latest_world_is_fetched_at_start(session_factory, keys, bus) -> Non
         ),
     ]
     try:
-        with serving(session_factory(), keys, path_cost_timeout=0.5) as service:
+        with serving(GroundingService(session_factory(), keys, path_cost_timeout=0.5)) as service:
             assert service.world is not None and service.world.seq == 9 and service.pose == scene.robot
     finally:
         for answer in answers:

@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import queue
-import threading
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Iterator
 
 import pytest
 import zenoh
-from support import bus_flags, stop_process, tbsnav_process, wait_until
+from support import Inbox, bus_flags, serving, stop_process, tbsnav_process, wait_until
 
 import schemas
 from common import codec
@@ -35,43 +32,9 @@ CLIENT = Participant(
 )
 
 
-class Inbox:
-    """Every payload on a key, decoded, in a queue."""
-
-    def __init__(self, session: zenoh.Session, key: str, schema: str) -> None:
-        self.messages: queue.Queue = queue.Queue()
-        self._subscriber = session.declare_subscriber(
-            key, lambda sample: self.messages.put(codec.decode(sample.payload.to_bytes(), schema))
-        )
-
-    def next(self, timeout: float = 10.0, where: Callable = lambda m: True):
-        """The next message that satisfies ``where``; fails the test after ``timeout``."""
-        return wait_until(lambda: self._take(where), timeout=timeout, what="a matching message")
-
-    def _take(self, where: Callable):
-        while True:
-            try:
-                message = self.messages.get_nowait()
-            except queue.Empty:
-                return None
-            if where(message):
-                return message
-
-
-@contextmanager
-def serve(session: zenoh.Session, keys: Keys, perceiver: Perceiver, **options) -> Iterator[PerceptionService]:
+def serve(session: zenoh.Session, keys: Keys, perceiver: Perceiver, **options):
     """A PerceptionService serving in a thread until the block ends."""
-    service = PerceptionService(session, keys, perceiver, **options)
-    service.start()
-    stop = threading.Event()
-    worker = threading.Thread(target=service.serve, args=(stop,), daemon=True)
-    worker.start()
-    try:
-        yield service
-    finally:
-        stop.set()
-        worker.join(timeout=10)
-        service.stop()
+    return serving(PerceptionService(session, keys, perceiver, **options))
 
 
 @pytest.fixture

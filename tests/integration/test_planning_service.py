@@ -2,20 +2,15 @@
 
 from __future__ import annotations
 
-import queue
-import threading
 import uuid
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 
 import numpy as np
 import pytest
 import shapely
 import zenoh
-from support import wait_until
+from support import Inbox, serving, wait_until
 
 import schemas
-from common import codec
 from common.bus import Node, QueryFailed
 from common.keys import Keys
 from common.pathcost import PathCostQuery, costs_from_fields, query_to_fields
@@ -43,44 +38,11 @@ CLIENT = Participant(
 )
 
 
-class Inbox:
-    """Every payload on a key, decoded, in a queue."""
-
-    def __init__(self, session: zenoh.Session, key: str, schema: str) -> None:
-        self.messages: queue.Queue = queue.Queue()
-        self._subscriber = session.declare_subscriber(
-            key, lambda sample: self.messages.put(codec.decode(sample.payload.to_bytes(), schema))
-        )
-
-    def next(self, where: Callable = lambda m: True, timeout: float = 20.0):
-        """The next message that satisfies ``where``; fails the test after ``timeout``."""
-        return wait_until(lambda: self._take(where), timeout=timeout, what="a matching message")
-
-    def _take(self, where: Callable):
-        while True:
-            try:
-                message = self.messages.get_nowait()
-            except queue.Empty:
-                return None
-            if where(message):
-                return message
-
-
-@contextmanager
-def serve(session: zenoh.Session, keys: Keys) -> Iterator[PlanningService]:
+def serve(session: zenoh.Session, keys: Keys):
     """A PlanningService serving in a thread until the block ends (no perception: it waits for a world)."""
     service = PlanningService(session, keys)
-    service.start_timeout_s = 0.1
-    service.start()
-    stop = threading.Event()
-    worker = threading.Thread(target=service.serve, args=(stop,), daemon=True)
-    worker.start()
-    try:
-        yield service
-    finally:
-        stop.set()
-        worker.join(timeout=10)
-        service.stop()
+    service.follow_timeout_s = 0.1
+    return serving(service)
 
 
 @pytest.fixture

@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 # pytest exits 5 when it collected no tests; that is a broken suite, never a pass.
 PYTEST_NO_TESTS := 5
 
-.PHONY: install install-bench demo test lint bench clean
+.PHONY: install demo test lint bench clean
 
 $(VENV)/.installed-test: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -13,13 +13,7 @@ $(VENV)/.installed-test: pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
-$(VENV)/.installed-bench: $(VENV)/.installed-test
-	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
-	touch $@
-
 install: $(VENV)/.installed-test
-
-install-bench: $(VENV)/.installed-bench
 
 demo: install
 	$(BIN)/tbsnav demo
@@ -33,7 +27,7 @@ test: lint
 	if [ $$rc -eq $(PYTEST_NO_TESTS) ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	exit $$rc
 
-bench: install-bench
+bench: install
 	$(BIN)/python -m bench
 
 clean:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from collections import OrderedDict
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
@@ -13,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from common.scene import Pose
+from common.scene import Pose, SceneObject
 from common.tbs.ast import GOAL_RELATIONS
 from common.world import World
 from services.planning.costmap import FieldCache, Occupancy, PlanningConfig, WorldMaps, describe
@@ -41,6 +42,7 @@ __all__ = [
     "path_length",
     "plan_path",
     "simplify",
+    "warm_up",
 ]
 
 _WORLD_CACHE = 4
@@ -410,6 +412,21 @@ def _nearest_node(grid: Grid, nodes: NDArray[np.bool_], row: int, col: int) -> N
         if nodes[row + dr, col + dc]:
             return grid.to_world([[col + dc, row + dr]])[0]
     return grid.cell_centre(row, col)
+
+
+def warm_up() -> float:
+    """Plan once on a tiny world so that numba has compiled (or loaded from its cache) every kernel.
+
+    A fresh checkout has no compiled kernels; the first plan then takes
+    seconds. Services call this before they declare themselves alive.
+    Returns the seconds it took.
+    """
+    start = time.perf_counter()
+    building = SceneObject("a", ((4.0, 4.0), (6.0, 4.0), (6.0, 6.0), (4.0, 6.0)), {"Building": 1.0})
+    car = SceneObject("b", ((8.0, 8.0), (9.0, 8.0), (9.0, 9.0), (8.0, 9.0)), {"Car": 1.0})
+    world = World((building, car), (0.0, 0.0, 10.0, 10.0))
+    Planner().plan(world, Pose(1.0, 1.0, 0.0), "b", mode="covertly", path_relation="left", landmark_id="a")
+    return time.perf_counter() - start
 
 
 _DEFAULT: Planner | None = None

@@ -24,7 +24,7 @@ from services.planning.costmap import DEFAULT_RESOLUTION_M, DEFAULT_ROBOT_RADIUS
 from services.planning.errors import NoPathError, PlanningError
 from services.planning.modes import load_model, terms_for
 from services.planning.pathcost import path_costs
-from services.planning.planner import PlannedPath, Planner
+from services.planning.planner import PlannedPath, Planner, warm_up
 
 __all__ = ["ActivePlan", "PlanningService", "main"]
 
@@ -72,6 +72,10 @@ class PlanningService(Service):
         if args.weights is not None:
             load_model(args.weights)
         return cls(session, keys, Planner(config, weights_path=args.weights))
+
+    def on_start(self) -> None:
+        """Compile the planner's kernels before the token goes up, so that alive means ready."""
+        self.log.info("planner kernels ready in %.1f s", warm_up())
 
     def declare(self) -> None:
         """Plan publisher; grounding, world and pose subscriptions; path-cost and cost-map answers."""

@@ -14,15 +14,19 @@ import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import msgpack
 import pytest
 import zenoh
 from support import REPO, client_config, free_port, run_tbsnav
 
+import schemas
+from common import codec
 from common.keys import Keys
 from common.scene import default_scene
 from common.tbs import parse
 from common.world import world_from_scene
-from services.gateway.chat import ChatClient
+from services.gateway.chat import ChatClient, ChatSession
+from services.gateway.pictures import draw_world_png
 from services.grounding.inference import ground
 from services.planning.pathcost import path_costs
 
@@ -246,3 +250,35 @@ def test_chat_send_prints_json_lines(system):
     first, second = (json.loads(line) for line in lines)
     assert first["status"] in ("ok", "clarify") and first["schema"] == "tbsnav.CommandReply/1"
     assert second["status"] == "error"
+
+
+def test_chat_session_slash_commands(system, session, tmp_path):
+    printed: list[str] = []
+    chat = ChatSession(system.client(session), output=printed.append, draw_scene=draw_world_png)
+    assert chat.handle("/help") and "/scene" in printed[-1]
+    assert chat.handle("/scene")
+    listing = printed[-1].splitlines()
+    assert listing[0].startswith("18 objects") and len(listing) == 19
+    assert any(line.split()[0] == "12" and "unknown" in line for line in listing[1:])
+    picture = tmp_path / "scene.png"
+    assert chat.handle(f"/scene {picture}")
+    assert picture.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert chat.handle("/dance") and "unknown command /dance" in printed[-1]
+    assert chat.handle("Navigate to Car front of Grass")
+    assert printed[-1].startswith(("[ok]", "[clarify]"))
+    assert chat.handle("") and not chat.handle("/quit")
+
+
+def test_malformed_gateway_request_gets_an_error_reply(system, session):
+    key = Keys(system.robot).gateway_command
+    for payload in (
+        b"\xc1 not msgpack",
+        msgpack.packb({"client": "x"}),
+        msgpack.packb({"text": 7, "client": "x"}),
+    ):
+        replies = list(session.get(key, payload=payload, timeout=10))
+        assert len(replies) == 1 and replies[0].ok is not None
+        reply = codec.decode(replies[0].ok.payload.to_bytes(), schemas.COMMAND_REPLY)
+        assert reply["status"] == "error" and "malformed request" in reply["message"]
+    # The gateway serves on.
+    assert system.client(session).send(TABLE_I[0])["status"] in ("ok", "clarify")

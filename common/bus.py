@@ -276,11 +276,14 @@ class Responder:
         self._query.drop()
 
     def fail(self, reason: str, message: str, command_id: str | None = None) -> None:
-        """Send an error reply carrying a ServiceError; later calls are ignored."""
+        """Send an error reply carrying a new ServiceError; later calls are ignored."""
+        self.fail_with(self._node.error_payload(reason, message, str(self._query.key_expr), command_id))
+
+    def fail_with(self, payload: bytes) -> None:
+        """Send an error reply carrying an encoded ServiceError (one already reported); once."""
         if self._done:
             return
         self._done = True
-        payload = self._node.error_payload(reason, message, str(self._query.key_expr), command_id)
         self._query.reply_err(payload)
         self._query.drop()
 
@@ -525,10 +528,12 @@ class Service(Node):
 
     def report(
         self, reason: str, message: str, *, key: str | None = None, command_id: str | None = None
-    ) -> None:
-        """Publish a ServiceError on this service's error key (and log it)."""
+    ) -> bytes:
+        """Publish a ServiceError on this service's error key (and log it); returns the payload sent."""
         self.log.warning("%s: %s%s", reason, message, f" (command {command_id})" if command_id else "")
-        self._error_publisher.put_encoded(self.error_payload(reason, message, key, command_id))
+        payload = self.error_payload(reason, message, key, command_id)
+        self._error_publisher.put_encoded(payload)
+        return payload
 
     # -- internals --
     def _enqueue(self, work: _Work, received: str, responder: Responder | None = None) -> None:
@@ -538,13 +543,13 @@ class Service(Node):
             # Called on Zenoh's thread: say so at once rather than stall delivery.
             self.stats["overloaded"] += 1
             text = f"queue of {self._inbox.maxsize} items full; dropped {work.what} from {received}"
+            payload = self.report("overloaded", text, key=received)
             if responder is not None:
-                responder.fail("overloaded", text)
-            self.report("overloaded", text, key=received)
+                responder.fail_with(payload)
 
-    def _malformed(self, key: str, error: MessageError) -> None:
+    def _malformed(self, key: str, error: MessageError) -> bytes:
         self.stats["malformed"] += 1
-        self.report("malformed", str(error), key=key)
+        return self.report("malformed", str(error), key=key)
 
     def _malformed_query(
         self,
@@ -553,11 +558,11 @@ class Service(Node):
         responder: Responder,
         on_malformed: Callable[[MessageError], Mapping[str, Any]] | None,
     ) -> None:
-        self._malformed(key, error)
+        payload = self._malformed(key, error)
         if on_malformed is not None:
             responder.reply(on_malformed(error))
         else:
-            responder.fail("malformed", str(error))
+            responder.fail_with(payload)
 
     def _answer(
         self,
@@ -569,13 +574,16 @@ class Service(Node):
         try:
             fields = handler(request, responder)
         except ReplyError as error:
-            self.report(error.reason, error.message, key=key, command_id=error.command_id)
-            responder.fail(error.reason, error.message, error.command_id)
+            responder.fail_with(
+                self.report(error.reason, error.message, key=key, command_id=error.command_id)
+            )
             return
-        except Exception as error:
-            # Answer at once rather than leave the asker waiting for its timeout; _run reports it.
-            responder.fail("internal", f"{type(error).__name__}: {error}")
-            raise
+        except Exception as error:  # a handler's bug: answer at once, not at the asker's timeout
+            self.stats["failed"] += 1
+            self.log.error("query on %s failed:\n%s", key, traceback.format_exc())
+            text = f"query failed: {type(error).__name__}: {error}"
+            responder.fail_with(self.report("internal", text, key=key))
+            return
         if fields is not None:
             responder.reply(fields)
 

@@ -120,6 +120,7 @@ def test_service_token_error_key_and_serving_on(session_factory, keys, running_e
 
 def test_queries_answered_refused_and_deferred(session_factory, keys, running_echo):
     client = Node(session_factory(), keys, declaration=CLIENT)
+    errors = collect(client.session, keys.error("echo"))
     ask = client.asker("path_cost")
     request = {"request_id": "r1", "goals": ["a", "b"], "landmarks": [], "mode": None, "path_relation": None}
     request["pose"] = {"x": 0.0, "y": 0.0, "yaw": 0.0}
@@ -135,6 +136,11 @@ def test_queries_answered_refused_and_deferred(session_factory, keys, running_ec
     assert crashed.value.reason == "error"
     # The service survived its handler's bug and still answers.
     assert ask.ask(request, timeout=5)["costs"] == [[2.0], [2.0]]
+    # Each refusal was reported once on the error key, counted once.
+    reported = [codec.decode(next_event(errors), schemas.SERVICE_ERROR) for _ in range(2)]
+    assert [(e["reason"], e["count"]) for e in reported] == [("no_path", 1), ("internal", 2)]
+    assert reported[0]["command_id"] == "r1"
+    assert errors.empty()
 
     world = client.asker("world").ask(timeout=5)
     assert world.schema == schemas.WORLD_MODEL and world["objects"] == []

@@ -43,8 +43,7 @@ def register(commands: Commands) -> None:
         help="how well a path fits a navigation term: its cost against the optimal path's",
     )
     _scene_arguments(score)
-    score.add_argument("--term", required=True, help=f"one of {', '.join(TERMS)}")
-    score.add_argument("--landmark", metavar="ID", help="the path landmark's id (for a relation term)")
+    _term_arguments(score)
     score.add_argument("--path", required=True, help="the path as JSON, '[[x, y], ...]' in metres")
     score.add_argument("--json", action="store_true", help="print one JSON object (DESIGN.md C3)")
     score.set_defaults(run=_run_score)
@@ -54,8 +53,7 @@ def register(commands: Commands) -> None:
         help="draw a path for a navigation term (typed or clicked), see its score, keep it to learn from",
     )
     _scene_arguments(demo)
-    demo.add_argument("--term", required=True, help=f"one of {', '.join(TERMS)}")
-    demo.add_argument("--landmark", metavar="ID", help="the path landmark's id (for a relation term)")
+    _term_arguments(demo)
     demo.add_argument(
         "--path",
         help="the path as JSON '[[x, y], ...]', or '-' to type 'x y' lines on stdin; "
@@ -95,6 +93,12 @@ def _service_main(argv: list[str]) -> int:
     from services.planning.service import main
 
     return main(argv)
+
+
+def _term_arguments(parser: argparse.ArgumentParser) -> None:
+    """--term and --landmark, as score-path and demonstrate take them."""
+    parser.add_argument("--term", required=True, help=f"one of {', '.join(TERMS)}")
+    parser.add_argument("--landmark", metavar="ID", help="the path landmark's id (for a relation term)")
 
 
 def _scene_arguments(parser: argparse.ArgumentParser) -> None:

@@ -262,11 +262,6 @@ class Responder:
         self._node = node
         self._done = False
 
-    @property
-    def done(self) -> bool:
-        """Whether a reply has been sent."""
-        return self._done
-
     def reply(self, fields: Mapping[str, Any]) -> None:
         """Send the reply message; later calls are ignored."""
         if self._done:
@@ -310,8 +305,8 @@ class Node:
         self.declaration: Participant = declaration or load_system().service(self.name)
         self.log = logging.getLogger(f"tbsnav.{self.name}")
         self.stats: Counter[str] = Counter()
+        # What this node has declared, as (kind, key name); tests check it against deploy/system.toml.
         self.declared: set[tuple[str, str]] = set()
-        """What this node has declared, as (kind, key name): checked against deploy/system.toml by tests."""
         self._publishers: list[Publisher] = []
 
     def _endpoint(self, kind: str, key_name: str) -> tuple[Endpoint, str]:

@@ -141,10 +141,6 @@ class Scene:
                 return obj
         raise KeyError(f"no object with id {object_id!r}")
 
-    def label_set(self) -> list[str]:
-        """Every label carried by some object, canonical, sorted."""
-        return sorted({name for obj in self.objects for name in obj.labels})
-
 
 def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)

@@ -63,11 +63,6 @@ class LidarConfig:
         if problems:
             raise ValueError("; ".join(problems))
 
-    @property
-    def resolution_deg(self) -> float:
-        """The angle between neighbouring beams."""
-        return self.fov_deg / self.beams
-
 
 @dataclass(frozen=True)
 class Segments:

@@ -30,25 +30,31 @@ def service_main(cls: type[Service], argv: Sequence[str] | None = None) -> int:
     return stopping.run_until_signal(_run_service, cls, argv)
 
 
-def _subcommand(name: str) -> str:
+def _declared(name: str) -> tuple[str, bool]:
+    """The service's subcommand, and whether it asks for anything (so may wait at start for it)."""
     try:
-        return load_system().service(name).subcommand
+        service = load_system().service(name)
     except DeclarationError:  # a service of a test or benchmark, not in deploy/system.toml
-        return name
+        return name, True
+    return service.subcommand, bool(service.asks)
 
 
 def _run_service(cls: type[Service], argv: Sequence[str] | None) -> int:
-    program = f"tbsnav {_subcommand(cls.name)}"
+    subcommand, asks = _declared(cls.name)
+    program = f"tbsnav {subcommand}"
     parser = argparse.ArgumentParser(prog=program, description=(cls.__doc__ or "").split("\n")[0])
     add_zenoh_arguments(parser, user=cls.name)
-    parser.add_argument(
-        "--start-timeout",
-        type=float,
-        default=DEFAULT_START_TIMEOUT_S,
-        metavar="S",
-        help="seconds to wait at start for the latest value of each key the service follows (the world, "
-        f"the pose) before giving up (default {DEFAULT_START_TIMEOUT_S:g})",
-    )
+    # A service that asks nothing (the recorder, perception) never waits at start: no flag to mislead.
+    parser.set_defaults(start_timeout=DEFAULT_START_TIMEOUT_S)
+    if asks:
+        parser.add_argument(
+            "--start-timeout",
+            type=float,
+            default=DEFAULT_START_TIMEOUT_S,
+            metavar="S",
+            help="seconds to wait at start for the latest value of each key the service follows (the "
+            f"world, the pose) before giving up (default {DEFAULT_START_TIMEOUT_S:g})",
+        )
     cls.add_arguments(parser)
     args = parser.parse_args(argv)
     configure_logging(args.log_level)

@@ -87,3 +87,14 @@ def test_a_bad_zenoh_flag_is_a_usage_error(capsys, program):
 def test_a_user_error_names_the_subcommand_even_when_it_has_a_command_flag(capsys):
     assert main(["teach", "--command", "navigate to the car", "--list"]) == 2
     assert capsys.readouterr().err.startswith("tbsnav teach: ")
+
+
+def test_only_a_service_that_asks_at_start_has_a_start_timeout(capsys):
+    # Grounding waits for the world and the pose; the recorder and perception ask for nothing.
+    assert "--start-timeout S" in help_text(capsys, "grounding")
+    for silent in ("record", "perception"):
+        assert "--start-timeout" not in help_text(capsys, silent), silent
+    with pytest.raises(SystemExit) as refused:
+        main(["record", "--start-timeout", "5"])
+    assert refused.value.code == 2
+    assert "unrecognized arguments: --start-timeout 5" in capsys.readouterr().err

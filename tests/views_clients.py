@@ -159,7 +159,8 @@ def send_on_page(page: Page, text: str) -> Locator:
     return reply
 
 
-def _console(url: str, text: str) -> dict:
+def command_on_console(url: str, text: str) -> dict:
+    """Send ``text`` on the console's page at ``url`` in Chromium: its status and its path's point count."""
     with sync_playwright() as playwright, tempfile.TemporaryDirectory() as profile:
         context = chromium(playwright, Path(profile))
         try:
@@ -177,7 +178,9 @@ def _console(url: str, text: str) -> dict:
             context.close()
 
 
-def _foxglove(url: str, service: str, text: str) -> dict:
+def command_on_foxglove(url: str, service: str, text: str) -> dict:
+    """Call the bridge's command ``service`` at ``url`` with ``text``: its status and waypoint count."""
+
     async def command(client: FoxgloveClient) -> dict:
         reply = await client.call(service, {"text": text})
         return {"status": reply["status"], "waypoints": len((reply.get("path") or {}).get("waypoints", []))}
@@ -190,7 +193,7 @@ def main(argv: list[str]) -> int:
     """``console URL TEXT`` or ``foxglove URL SERVICE TEXT``: send one command through that view and
     print one JSON line (``{"view", "status", ...}``)."""
     view, url, *rest = argv
-    answer = _console(url, *rest) if view == "console" else _foxglove(url, *rest)
+    answer = command_on_console(url, *rest) if view == "console" else command_on_foxglove(url, *rest)
     print(json.dumps({"view": view, **answer}), flush=True)
     return 0
 

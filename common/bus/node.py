@@ -169,7 +169,9 @@ class Node:
 
     def listen_liveliness(self, on_change: Callable[[str, bool], None]) -> None:
         """Follow the robot's liveliness tokens: ``on_change(service, alive)`` on Zenoh's receive thread
-        (it must only hand on); tokens already present are reported at once as alive."""
+        (it must only hand on); tokens already present are reported at once as alive. The node must
+        declare watching ``alive_all``."""
+        _, key = self._endpoint("watches", "alive_all")
 
         def on_token(sample: zenoh.Sample) -> None:
             try:
@@ -178,9 +180,7 @@ class Node:
                 return
             on_change(service, sample.kind == zenoh.SampleKind.PUT)
 
-        self._inputs.append(
-            self.session.liveliness().declare_subscriber(self.keys.alive_all, on_token, history=True)
-        )
+        self._inputs.append(self.session.liveliness().declare_subscriber(key, on_token, history=True))
 
     def error_payload(
         self, reason: str, message: str, key: str | None, command_id: str | None = None

@@ -190,11 +190,14 @@ class Service(Node):
         stalls. ``expression``, a key expression of the user's (the
         recorder's ``--keys``), replaces the declared key's. With
         ``liveliness``, tokens appearing and going under it are taken too
-        (``ALIVE`` and ``GONE``, empty payloads; those present at once as ``ALIVE``).
+        (``ALIVE`` and ``GONE``, empty payloads; those present at once as ``ALIVE``), which the service
+        must declare as watching ``key_name`` too.
         """
         endpoint, key = self._endpoint("subscribes", key_name)
         if not endpoint.raw:
             raise DeclarationError(f"{self.name}: subscribes {key_name} as {endpoint.schema}: subscribe() it")
+        if liveliness:
+            self._endpoint("watches", key_name)
         chosen = zenoh.KeyExpr.autocanonize(expression or key)
         put = zenoh.SampleKind.PUT
 

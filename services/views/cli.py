@@ -19,6 +19,7 @@ from common.bus import (
     zenoh_config,
 )
 from common.keys import Keys
+from common.system import load_system
 
 if TYPE_CHECKING:
     import zenoh
@@ -81,7 +82,6 @@ async def _serve_console(
     search_timeout: float,
     via: str | None,
 ) -> int:
-    from common.system import load_system
     from services.views.console import SOURCE, Console, ConsoleSettings
     from services.views.link import ViewLink
     from services.views.state import ViewState
@@ -205,7 +205,7 @@ def register(commands: Commands) -> None:
         help="seconds to wait for a search's answer, which comes when the search ends "
         f"(default {DEFAULT_SEARCH_TIMEOUT_S:g})",
     )
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, user=load_system().service("console").user)
     parser.set_defaults(run=console, handles_stop_signals=True)
 
     bridge = commands.add(
@@ -224,5 +224,5 @@ def register(commands: Commands) -> None:
         help="offer the command service even off loopback (the Foxglove protocol has no login)",
     )
     bridge.add_argument("--layout", metavar="FILE", help="also write a Foxglove layout showing every channel")
-    add_zenoh_arguments(bridge)
+    add_zenoh_arguments(bridge, user=load_system().service("foxglove").user)
     bridge.set_defaults(run=foxglove, handles_stop_signals=True)

@@ -23,7 +23,9 @@ from support import (
     start_system,
     wait_until,
 )
+from views_clients import command_on_console, command_on_foxglove
 
+from bench.views import start_view
 from common import codec, messages
 from common.bus import open_session
 from common.keys import Keys
@@ -99,6 +101,23 @@ def test_the_allowed_flows_work_end_to_end_over_tls(secure, certs, operator, bas
         assert result.returncode == 0, result.stderr
         reply = json.loads(result.stdout)
         assert reply["status"] == "ok" and reply["goal"]["id"] == baseline.goal.id, reply
+
+
+def test_the_operator_s_views_work_logged_in_as_their_own_roles(secure, certs):
+    """The console (in Chromium) and the Foxglove bridge, each logged in as its own role (the default
+    --user of each): the access control lets through what each view uses, so a command is answered ok."""
+    tls = secure.endpoint.replace("tcp/", "tls/")
+    flags = ["--port", "0", "-e", tls, "--robot", secure.robot, "--secure", str(certs)]
+    console, bridge = start_view("console", flags), start_view("foxglove", flags)
+    try:
+        on_page = command_on_console(console.url, COMMAND)
+        on_foxglove = command_on_foxglove(bridge.url, f"/{Keys(secure.robot).gateway_command}", COMMAND)
+    finally:
+        for view in (console, bridge):
+            code, printed = view.stop()
+            assert code == 0 and "Traceback" not in printed, printed
+    assert on_page["status"] == "ok" and on_page["path_points"] >= 2, on_page
+    assert on_foxglove["status"] == "ok" and on_foxglove["waypoints"] >= 2, on_foxglove
 
 
 @pytest.mark.parametrize(

@@ -37,7 +37,7 @@ def test_service_declares_what_the_system_declares(name, session_factory, keys, 
     service.declare()
     declared = {
         (kind, endpoint.key)
-        for kind in ("publishes", "subscribes", "answers")
+        for kind in ("publishes", "subscribes", "answers", "watches")
         for endpoint in getattr(participant, kind)
     }
     used = {(kind, key) for kind, key in service.declared if kind != "asks"}

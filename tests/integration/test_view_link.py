@@ -23,7 +23,7 @@ def test_each_view_declares_what_the_system_declares(name, session_factory, keys
     try:
         link.send("navigate to the car", f"{name}-test")  # asking the gateway is declared when first used
         participant = load_system().service(name)
-        kinds = ("publishes", "subscribes", "asks")
+        kinds = ("publishes", "subscribes", "asks", "watches")
         declared = {(kind, e.key) for kind in kinds for e in getattr(participant, kind)}
         assert link.declared == declared
         # A view listens and asks; the console may also stop the robot, as the chat's /stop does.

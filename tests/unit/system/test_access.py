@@ -124,6 +124,13 @@ def test_the_issue_s_rules_hold_one_publisher_per_result_and_only_the_operator_a
         assert permitted(acl, user, INGRESS, "query", KEYS.gateway_command)
         assert permitted(acl, user, EGRESS, "reply", KEYS.world)
     assert not permitted(acl, "viewer", INGRESS, "put", KEYS.drive)
+    # The views: the console may stop the robot (its Stop button) but not move it; Foxglove may do neither.
+    assert permitted(acl, "console", INGRESS, "put", KEYS.stop)
+    assert not permitted(acl, "foxglove", INGRESS, "put", KEYS.stop)
+    for view in ("console", "foxglove"):
+        assert permitted(acl, view, INGRESS, "query", KEYS.gateway_command)
+        assert permitted(acl, view, EGRESS, "put", KEYS.plan), view
+        assert not permitted(acl, view, INGRESS, "put", KEYS.drive), view
     # Nobody without a user (replay) is a subject: what it would send is denied by default.
     assert "replay" not in {s["id"] for s in acl["subjects"]}
 

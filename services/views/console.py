@@ -8,6 +8,7 @@ import hmac
 import ipaddress
 import json
 import logging
+import math
 import uuid
 from collections.abc import Awaitable, Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -117,6 +118,22 @@ class _Page:
 
 def _json(update: Update) -> str:
     return json.dumps(update, separators=(",", ":"), allow_nan=False)
+
+
+def _page_json(text: str) -> Any:
+    """A page's message as JSON whose numbers are all finite, so that an answer echoing one (its ``id``)
+    is JSON too; NaN, Infinity and numbers beyond a float raise ``ValueError``."""
+
+    def refuse(word: str) -> float:
+        raise ValueError(f"{word} is not a JSON number")
+
+    def finite(digits: str) -> float:
+        value = float(digits)
+        if not math.isfinite(value):
+            raise ValueError(f"{digits} is beyond a float")
+        return value
+
+    return json.loads(text, parse_constant=refuse, parse_float=finite)
 
 
 class Console:
@@ -316,11 +333,18 @@ class Console:
     def _take(self, page: _Page, data: str) -> None:
         """One message from a page: a command, a stop, or the cost-map overlay switched on or off."""
         try:
-            message = json.loads(data)
-            kind = message["type"]
-        except (ValueError, KeyError, TypeError):
-            self._queue(page, _json({"type": "problem", "message": "not a console message (expected JSON)"}))
+            message = _page_json(data)
+        except (ValueError, RecursionError) as error:
+            self._queue(
+                page, _json({"type": "problem", "message": f"not a console message (expected JSON): {error}"})
+            )
             return
+        if not isinstance(message, dict) or "type" not in message:
+            self._queue(
+                page, _json({"type": "problem", "message": 'not a console message (expected {"type": …})'})
+            )
+            return
+        kind = message["type"]
         if kind == "command" and isinstance(message.get("text"), str):
             self._spawn(self._command(page, message.get("id"), message["text"]))
         elif kind == "stop":

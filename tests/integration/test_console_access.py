@@ -119,10 +119,29 @@ def test_on_loopback_no_token_but_only_its_own_host_name_and_origin(loopback_con
 
 def test_a_pages_bad_messages_are_answered_and_the_console_carries_on(loopback_console):
     socket_url = loopback_console.url.replace("http://", "ws://") + "ws"
-    bad = ["not json", json.dumps([1, 2]), json.dumps({"type": "launch"}), json.dumps({"type": "command"})]
+    # Numbers that JSON cannot say back (an id is echoed in the answer) are refused as they come.
+    unsayable = [
+        '{"type": "stop", "id": Infinity}',
+        '{"type": "stop", "id": 1e999}',
+        '{"type": "costmap", "on": NaN}',
+    ]
+    bad = [
+        "not json",
+        json.dumps([1, 2]),
+        json.dumps({"type": "launch"}),
+        json.dumps({"type": "command"}),
+        "[" * 100_000,
+        *unsayable,
+    ]
     problems = asyncio.run(socket_messages(socket_url, send=bad, want=len(bad)))
     assert [p["type"] for p in problems] == ["problem"] * len(bad)
     assert "expected JSON" in problems[0]["message"] and "'launch'" in problems[2]["message"]
+    assert 'expected {"type"' in problems[1]["message"] and "expected JSON" in problems[4]["message"]
+    assert [p["message"].split(": ")[-1] for p in problems[5:]] == [
+        "Infinity is not a JSON number",
+        "1e999 is beyond a float",
+        "NaN is not a JSON number",
+    ]
     # The same socket still takes a command: no gateway on this bus, so the console says so itself.
     command = json.dumps({"type": "command", "id": 7, "text": "navigate to the car"})
     (reply,) = asyncio.run(socket_messages(socket_url, send=[command]))
@@ -135,7 +154,7 @@ def test_a_pages_bad_messages_are_answered_and_the_console_carries_on(loopback_c
 
 
 json_values = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=20),
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20),  # NaN, ±Infinity too
     lambda children: (
         st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4)
     ),

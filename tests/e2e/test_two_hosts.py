@@ -169,11 +169,12 @@ def test_the_views_on_the_laptop_command_the_robot_across_the_link(deployment):
 
 
 class CommandStream:
-    """Sends the command again and again from the laptop's chat, on a thread, keeping every reply."""
+    """Sends the command again and again from the laptop's chat, on a thread, keeping every reply with the
+    time its command was sent."""
 
     def __init__(self, chat: Chat) -> None:
         self.chat = chat
-        self.replies: list[dict] = []
+        self.sent: list[tuple[float, dict]] = []
         self.failure: BaseException | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -181,22 +182,24 @@ class CommandStream:
 
     def _run(self) -> None:
         while not self._stop.is_set():
+            sent_at = time.monotonic()
             try:
-                self.replies.append(self.chat.send(COMMAND, timeout=CUT_REPLY_S))
+                self.sent.append((sent_at, self.chat.send(COMMAND, timeout=CUT_REPLY_S)))
             except BaseException as error:  # silence: the test fails on it
                 self.failure = error
                 return
 
-    def ok_after(self, count: int) -> bool:
-        """Whether a reply after the first ``count`` is ok."""
+    def ok_since(self, moment: float) -> bool:
+        """Whether a command sent after ``moment`` (a ``time.monotonic()``) was answered ok: one in flight
+        across a kill may be answered ok just after it, and says nothing of the recovery."""
         assert self.failure is None, f"a command got no reply: {self.failure}"
-        return any(reply["status"] == "ok" for reply in self.replies[count:])
+        return any(reply["status"] == "ok" for sent_at, reply in list(self.sent) if sent_at > moment)
 
     def stop(self) -> list[dict]:
         self._stop.set()
         self._thread.join(timeout=CUT_REPLY_S * 2)
         assert self.failure is None, f"a command got no reply: {self.failure}"
-        return self.replies
+        return [reply for _, reply in self.sent]
 
 
 @pytest.mark.parametrize(
@@ -210,15 +213,15 @@ def test_killed_services_and_routers_come_back_and_every_command_gets_a_reply(de
     try:
         for host, name in victims:
             supervisor = deployment.robot if host == "robot" else deployment.laptop
-            before = len(stream.replies)
             os.kill(supervisor.pid_of(name), signal.SIGKILL)
             back = supervisor.expect(f"  {name} ", RESTART_S)  # the exit
             assert "exited with -9" in back.text, back.text
             line = supervisor.expect("alive again", RESTART_S).text
             assert name in line, line
             restarts[f"{host} {name}"] = float(re.search(r"alive again in ([\d.]+) s", line)[1])
+            alive_again = time.monotonic()
             wait_until(
-                lambda before=before: stream.ok_after(before), timeout=RECOVERY_S, what=f"ok after {name}"
+                lambda since=alive_again: stream.ok_since(since), timeout=RECOVERY_S, what=f"ok after {name}"
             )
     finally:
         replies = stream.stop()

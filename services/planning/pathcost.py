@@ -10,7 +10,7 @@ from common.scene import Pose
 from common.world import World
 from services.planning.errors import PlanningError
 from services.planning.modes import terms_for
-from services.planning.planner import Planner, check_route, default_planner
+from services.planning.planner import GoalRegion, Planner, check_route, default_planner
 
 __all__ = ["path_costs"]
 
@@ -47,6 +47,7 @@ def path_costs(
     landmarks: tuple[str | None, ...] = query.landmarks if route.path_relation else ()
     costs = np.full(query.shape, np.inf)
     regions = None
+    goal_cells = None
     for j, landmark in enumerate(landmarks or (None,)):
         field = planner.cost_field(world, pose.xy, terms, landmark, pose.yaw)
         if route.goal_relation == "around":
@@ -61,7 +62,8 @@ def path_costs(
             ]
         if route.path_relation == "around":
             assert landmark is not None
-            goal_cells = np.logical_or.reduce([region.cells for region in regions])
+            if goal_cells is None:  # every goal's cells, the same for every landmark
+                goal_cells = _union_of_cells(regions, field.occupancy.blocked.shape)
             search = planner.around_search(world, field, landmark, allowed=np.flatnonzero(goal_cells))
             reached = search.costs_to(goal_cells)
         else:
@@ -72,3 +74,16 @@ def path_costs(
         # Without a path relation the landmark does not change the cost: one column serves all.
         costs[:, 1:] = costs[:, :1]
     return costs
+
+
+def _union_of_cells(regions: list[GoalRegion], shape: tuple[int, ...]) -> NDArray[np.bool_]:
+    """The goal cells of every region on the whole grid, painted window by window (a whole-grid copy of
+    each of a thousand objects' regions made a 1,000-object command's 'around' 0.3 s slower)."""
+    union = np.zeros(shape, dtype=bool)
+    for region in regions:
+        if region.shape is None:
+            union |= region.local_cells
+        else:
+            (r, c), (h, w) = region.offset, region.local_cells.shape
+            union[r : r + h, c : c + w] |= region.local_cells
+    return union

@@ -13,7 +13,8 @@ from common.route import Route
 from common.scene import Pose, SceneObject, default_scene
 from common.world import World, world_from_scene
 from services.planning.errors import PlanningError
-from services.planning.pathcost import path_costs
+from services.planning.modes import terms_for
+from services.planning.pathcost import _union_of_cells, path_costs
 from services.planning.planner import Planner, plan_path
 
 pytestmark = pytest.mark.unit
@@ -133,3 +134,13 @@ def test_it_is_a_path_cost_function(setting):
         world, pose, PathCostQuery(goals=("15",), landmarks=("4",), route=Route(path_relation="near"))
     )
     assert costs.shape == (1, 1) and np.isfinite(costs).all()
+
+
+def test_the_goals_cells_are_painted_window_by_window_as_their_whole_grid_union(setting):
+    world, pose, planner = setting
+    field = planner.cost_field(world, pose.xy, terms_for(None, None), None, pose.yaw)
+    regions = [planner.goal_region(world, obj.id, field.occupancy, "to", pose) for obj in world.objects]
+    assert any(region.shape is not None for region in regions)  # windows, not whole grids
+    union = _union_of_cells(regions, field.occupancy.blocked.shape)
+    assert np.array_equal(union, np.logical_or.reduce([region.cells for region in regions]))
+    assert union.any()

@@ -78,7 +78,7 @@ def path_costs(
 
 def _union_of_cells(regions: list[GoalRegion], shape: tuple[int, ...]) -> NDArray[np.bool_]:
     """The goal cells of every region on the whole grid, painted window by window (a whole-grid copy of
-    each of a thousand objects' regions made a 1,000-object command's 'around' 0.3 s slower)."""
+    each goal's region, 256 goals at 1,000 objects, made such an 'around' command 0.3 s slower)."""
     union = np.zeros(shape, dtype=bool)
     for region in regions:
         if region.shape is None:

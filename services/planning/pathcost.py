@@ -81,9 +81,5 @@ def _union_of_cells(regions: list[GoalRegion], shape: tuple[int, ...]) -> NDArra
     each goal's region, 256 goals at 1,000 objects, made such an 'around' command 0.3 s slower)."""
     union = np.zeros(shape, dtype=bool)
     for region in regions:
-        if region.shape is None:
-            union |= region.local_cells
-        else:
-            (r, c), (h, w) = region.offset, region.local_cells.shape
-            union[r : r + h, c : c + w] |= region.local_cells
+        region.add_cells_to(union)
     return union

@@ -150,9 +150,16 @@ class GoalRegion:
         if self.shape is None:
             return self.local_cells
         cells = np.zeros(self.shape, dtype=bool)
-        (r, c), (h, w) = self.offset, self.local_cells.shape
-        cells[r : r + h, c : c + w] = self.local_cells
+        self.add_cells_to(cells)
         return cells
+
+    def add_cells_to(self, grid: NDArray[np.bool_]) -> None:
+        """Mark the goal cells on ``grid``, a whole grid's cells, in place (only its window is touched)."""
+        if self.shape is None:
+            grid |= self.local_cells
+            return
+        (r, c), (h, w) = self.offset, self.local_cells.shape
+        grid[r : r + h, c : c + w] |= self.local_cells
 
     @cached_property
     def nodes(self) -> NDArray[np.bool_]:

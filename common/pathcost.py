@@ -18,6 +18,7 @@ from common.world import World, pose_record
 __all__ = [
     "PathCostFn",
     "PathCostQuery",
+    "PathCostUnavailable",
     "costs_from_rows",
     "costs_to_rows",
     "query_from_message",
@@ -47,6 +48,10 @@ class PathCostQuery:
     def shape(self) -> tuple[int, int]:
         """The shape of the cost matrix: goals × max(1, landmarks)."""
         return (len(self.goals), max(1, len(self.landmarks)))
+
+
+class PathCostUnavailable(RuntimeError):
+    """Raised by a path-cost function that cannot answer now; grounding then goes on without the factor."""
 
 
 PathCostFn = Callable[[World, Pose, PathCostQuery], NDArray[np.float64]]

@@ -21,7 +21,7 @@ from common.scene import Pose
 from common.tbs.ast import Command, leaves
 from common.visibility import depth_map, in_sight
 from common.world import World
-from services.grounding.inference import GroundingSettings, hypothetical_acceptance
+from services.grounding.inference import GroundingSettings, hypothetical_acceptance, reference_candidates
 from services.grounding.labels import label_posteriors
 from services.grounding.relations import RelationWeights
 from services.perception.sensing import Perceiver
@@ -43,6 +43,7 @@ __all__ = [
     "SearchRobot",
     "Sensed",
     "SimulatedRobot",
+    "landmark_candidates",
     "mark_seen",
     "run_search",
     "search_region",
@@ -77,6 +78,8 @@ class SearchConfig:
     """The robot drives at most this far along a plan before planning again on what it has seen."""
     max_steps: int = 40
     """Most legs driven before the search gives up."""
+    ambiguous_share: float = 0.5
+    """Landmarks at least this share as probable as the likeliest are each searched round in turn."""
     view: ViewConfig = field(default_factory=ViewConfig)
 
     def __post_init__(self) -> None:
@@ -86,7 +89,7 @@ class SearchConfig:
                 raise SearchError(
                     f"{name.removesuffix('_m').replace('_', ' ')} must be positive, got {value!r}"
                 )
-        for name in ("region_level", "found_probability", "covered_enough", "min_gain"):
+        for name in ("region_level", "found_probability", "covered_enough", "min_gain", "ambiguous_share"):
             value = getattr(self, name)
             if not 0 < value <= 1:
                 raise SearchError(f"{name.replace('_', ' ')} must be in (0, 1], got {value!r}")
@@ -209,6 +212,8 @@ class SearchOutcome:
     message: str
     ended: str
     """``found``, ``covered``, ``exhausted`` (nothing more in reach to see), ``steps`` or ``cancelled``."""
+    landmarks: tuple[tuple[str, float], ...] = ()
+    """An ambiguous landmark's objects whose regions were searched in turn, each with the share covered."""
 
     def summary(self) -> dict[str, Any]:
         """The ``tbsnav search --json`` object."""
@@ -271,6 +276,7 @@ def search_region(
     *,
     settings: GroundingSettings | None = None,
     weights: RelationWeights | None = None,
+    pinned: dict[str, str] | None = None,
 ) -> SearchRegion:
     """Where the goal may stand: cell by cell, how acceptable the goal's constraints are for a hypothetical
     object of its label there (the relation model of grounding), 0 inside what perception knows is solid.
@@ -278,14 +284,15 @@ def search_region(
     ``pose`` is where the command was given: "behind the building" is as the
     robot saw it then, wherever it drives later. The region holds the cells at
     least :attr:`SearchConfig.region_level` acceptable (or, when none is, at
-    least that share of the best cell's).
+    least that share of the best cell's). ``pinned`` names the one object a
+    landmark label means (an ambiguous landmark's regions are searched one at a time).
     """
     grid = grid_for_bounds(world.bounds, config.cell_m)
     xs, ys = grid.centres()
     points = np.column_stack([xs.ravel(), ys.ravel()])
     footprints = [_square(float(x), float(y), config.object_size_m) for x, y in points]
     acceptance = hypothetical_acceptance(
-        command.goal, world, pose, footprints, settings=settings, weights=weights
+        command.goal, world, pose, footprints, settings=settings, weights=weights, pinned=pinned
     )
     acceptance = np.where(_inside_obstacles(world, points), 0.0, acceptance).reshape(grid.shape)
     best = float(acceptance.max(initial=0.0))
@@ -312,13 +319,38 @@ def mark_seen(
             flat[indices[in_sight(pose.xy, depths, points[close])]] = True
 
 
-def _landmark_words(command: Command, world: World) -> str:
-    """The constraint in words with each landmark's likeliest object: "behind building 5"."""
+def landmark_candidates(
+    command: Command, world: World, xy: NDArray[np.float64], share: float, *, reference_mass: float = 1e-4
+) -> tuple[str, list[str]]:
+    """The first landmark label of the goal's constraints and the objects it may mean, in the order to
+    search round them: those at least ``share`` as probable as the likeliest, most probable first, the
+    nearest to ``xy`` first among equals. No constraint: ``("", [])``."""
+    if command.goal.constraints is None or not world.objects:
+        return "", []
+    label = next(leaves(command.goal.constraints)).label
+    labels = label_posteriors(world.objects, [label])
+    if not labels.likelihood(label).any():
+        return label, []
+    kept, prior = reference_candidates(labels, label, reference_mass)
+    centres = np.array([centroid(world.objects[int(k)].points) for k in kept]).reshape(-1, 2)
+    distance = np.hypot(*(centres - xy).T)
+    # Probabilities within a percent are equals, so noise in the labels does not override distance.
+    order = sorted(range(len(kept)), key=lambda i: (-round(float(prior[i]), 2), float(distance[i])))
+    top = float(prior.max())
+    return label, [world.objects[int(kept[i])].id for i in order if prior[i] >= share * top]
+
+
+def _landmark_words(command: Command, world: World, pinned: dict[str, str] | None = None) -> str:
+    """The constraint in words with each landmark's object (``pinned``, else its likeliest): "behind
+    building 5"."""
     if command.goal.constraints is None:
         return ""
     labels = label_posteriors(world.objects, [leaf.label for leaf in leaves(command.goal.constraints)])
     parts = []
     for leaf in leaves(command.goal.constraints):
+        if pinned and leaf.label in pinned:
+            parts.append(f"{leaf.relation} {label_words(leaf.label)} {pinned[leaf.label]}")
+            continue
         likelihood = labels.likelihood(leaf.label)
         best = int(np.argmax(likelihood)) if len(likelihood) else -1
         name = label_words(leaf.label)
@@ -327,8 +359,14 @@ def _landmark_words(command: Command, world: World) -> str:
     return " and ".join(parts)
 
 
-def _found(
-    command: Command, world: World, pose: Pose, region: SearchRegion, config: SearchConfig, **grounding: Any
+def _found(  # noqa: PLR0917 - private: one call shape
+    command: Command,
+    world: World,
+    pose: Pose,
+    region: SearchRegion,
+    config: SearchConfig,
+    pinned: dict[str, str] | None = None,
+    **grounding: Any,
 ) -> FoundObject | None:
     key = label_key(command.goal.label)
     candidates = []
@@ -339,7 +377,7 @@ def _found(
     if not candidates:
         return None
     footprints = [obj.polygon for _, obj in candidates]
-    acceptance = hypothetical_acceptance(command.goal, world, pose, footprints, **grounding)
+    acceptance = hypothetical_acceptance(command.goal, world, pose, footprints, pinned=pinned, **grounding)
     fitting = [(p, o) for (p, o), a in zip(candidates, acceptance, strict=True) if a >= region.level]
     if not fitting:
         return None
@@ -393,6 +431,11 @@ def run_search(
     scan of a leg (the robot's ``until``), which stops the leg there. ``strategy``
     ``centre`` is the baseline: drive to the region's centre (planning again
     every ``leg_m`` as the world changes it), look round, stop.
+
+    A landmark that may be several objects ("near the building" with several
+    buildings about equally likely: :func:`landmark_candidates`) is searched
+    round one object at a time, the likeliest (then nearest) first, each region
+    until covered, then the next; the answer names the ones searched.
     ``cancelled`` is asked between legs; ``on_progress`` hears of every leg.
     """
     if command.action != "search":
@@ -405,7 +448,26 @@ def run_search(
     sensed = robot.sense()
     start = sensed.pose
     waypoints: list[tuple[float, float]] = [(float(start.x), float(start.y))]
-    region = search_region(command, sensed.world, start, config, **grounding)
+    searched: list[tuple[str, float]] = []
+    """The landmarks whose regions were covered, one by one, and the share of each seen."""
+    pinned: dict[str, str] | None = None
+
+    def pick_landmark(world: World) -> bool:
+        """Pin the next landmark to search round (an ambiguous one); False when none is left."""
+        nonlocal pinned
+        label, ids = landmark_candidates(command, world, start.xy, config.ambiguous_share)
+        done = {object_id for object_id, _ in searched}
+        if len(ids) < 2 and not searched:  # one landmark, or none: the region as the mixture gives it
+            pinned = None
+            return True
+        left = [object_id for object_id in ids if object_id not in done]
+        if pinned is not None and pinned.get(label) in left:
+            return True
+        pinned = {label: left[0]} if left else None
+        return bool(left)
+
+    pick_landmark(sensed.world)
+    region = search_region(command, sensed.world, start, config, pinned=pinned, **grounding)
     seen = np.zeros(region.grid.shape, dtype=bool)
     reach = config.view.max_range_m
     mark_seen(seen, region.grid, occluders(sensed.world), [sensed.pose], reach)
@@ -416,23 +478,35 @@ def run_search(
         mass = region.mass
         return float((mass * seen).sum() / mass.sum())
 
+    def rounds() -> list[tuple[str, float]]:
+        """The landmarks searched round, in turn, with the share of each one's region seen."""
+        return [*searched, *([] if pinned is None else [(*pinned.values(), covered())])]
+
     def outcome(found: FoundObject | None, ended: str) -> SearchOutcome:
         length = path_length(waypoints)
         share = covered()
-        where = _landmark_words(command, sensed.world)
-        area = f"the area {where}" if where else "the area"
+        where = _landmark_words(command, sensed.world, pinned)
+        done = rounds()
+        if done and found is None:
+            # An ambiguous landmark: name every object searched round, with its share.
+            leaf = next(leaves(command.goal.constraints))  # type: ignore[arg-type]
+            area = ", then ".join(
+                f"{part:.0%} of the area {leaf.relation} {label_words(leaf.label)} {object_id}"
+                for object_id, part in done
+            )
+            share = done[-1][1]
+        else:
+            area = f"{share:.0%} of the area {where}" if where else f"{share:.0%} of the area"
         if found is not None:
             message = (
                 f"found {_article(label)} {label}, object {found.id}{', ' + where if where else ''}, "
                 f"p = {found.probability:.2f}, after {length:.0f} m"
             )
         elif ended == "cancelled":
-            message = (
-                f"search cancelled after {length:.0f} m; {share:.0%} of {area} searched, no {label} found"
-            )
+            message = f"search cancelled after {length:.0f} m; {area} searched, no {label} found"
         else:
-            message = f"searched {share:.0%} of {area}; no {label} found (after {length:.0f} m)"
-        return SearchOutcome(found, tuple(waypoints), length, share, steps, message, ended)
+            message = f"searched {area}; no {label} found (after {length:.0f} m)"
+        return SearchOutcome(found, tuple(waypoints), length, share, steps, message, ended, tuple(done))
 
     checked: dict[int, FoundObject | None] = {}
 
@@ -440,19 +514,30 @@ def run_search(
         # Asked after every scan of a leg; the world only changes when its seq does.
         if world.seq not in checked:
             checked.clear()
-            checked[world.seq] = _found(command, world, start, region, config, **grounding)
+            checked[world.seq] = _found(command, world, start, region, config, pinned, **grounding)
         return checked[world.seq]
+
+    def recompute(world: World) -> None:
+        nonlocal region
+        region = search_region(command, world, start, config, pinned=pinned, **grounding)
+        checked.clear()
 
     while True:
         if sensed.world.seq != seq:
-            region = search_region(command, sensed.world, start, config, **grounding)
+            pick_landmark(sensed.world)
+            recompute(sensed.world)
             seq = sensed.world.seq
-            checked.clear()
         found = found_in(sensed.world)
         if found is not None:
             return outcome(found, "found")
         if covered() >= config.covered_enough:
-            return outcome(None, "covered")
+            if pinned is None:
+                return outcome(None, "covered")
+            searched.append((*pinned.values(), covered()))
+            if not pick_landmark(sensed.world):
+                return outcome(None, "covered")
+            recompute(sensed.world)
+            continue
         if cancelled():
             return outcome(None, "cancelled")
         if steps >= config.max_steps:

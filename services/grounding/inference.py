@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import weakref
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,7 +17,7 @@ from common import messages
 from common.codec import now_ns
 from common.errors import UserError
 from common.labels import UNKNOWN_GOAL_WARNING, label_key, label_words, unknown_label_warning
-from common.pathcost import PathCostFn, PathCostQuery
+from common.pathcost import PathCostFn, PathCostQuery, PathCostUnavailable
 from common.route import Route
 from common.scene import Pose, SceneObject
 from common.tbs.ast import And, Command, Constraint, Goal, Leaf, Not, constraint_to_text, leaves
@@ -56,10 +56,6 @@ class GroundingError(UserError):
     def __init__(self, reason: str, message: str) -> None:
         self.reason = reason
         super().__init__(message)
-
-
-class PathCostUnavailable(RuntimeError):
-    """Raised by a path-cost function that cannot answer now; grounding then goes on without the factor."""
 
 
 COMPOSITIONS = ("graded", "paper")
@@ -311,6 +307,8 @@ class _Grounder:
 
     candidate_weights: NDArray[np.float64] | None = None
     """Weights of the objects "near compared to what" is measured against; None: the target's posterior."""
+    pinned: dict[str, int] = field(default_factory=dict)
+    """Labels whose reference is one object for sure (its index), instead of the mixture over candidates."""
 
     @property
     def graded(self) -> bool:
@@ -325,7 +323,10 @@ class _Grounder:
         """
         key = (label, target)
         if key not in self._references:
-            kept, prior = reference_candidates(self.labels, label, self.settings.reference_mass)
+            if label in self.pinned:
+                kept, prior = np.array([self.pinned[label]], dtype=np.intp), np.ones(1)
+            else:
+                kept, prior = reference_candidates(self.labels, label, self.settings.reference_mass)
             building = is_building(self.labels, kept, self.settings.building_threshold)
             candidates = self.candidate_weights
             if candidates is None:
@@ -400,6 +401,7 @@ def hypothetical_acceptance(
     *,
     settings: GroundingSettings | None = None,
     weights: RelationWeights | None = None,
+    pinned: Mapping[str, str] | None = None,
 ) -> NDArray[np.float64]:
     """How acceptable the goal's constraints are for a hypothetical object of its label at each footprint.
 
@@ -409,8 +411,10 @@ def hypothetical_acceptance(
     ``goal.label`` for sure, set beside the world's own, with the world's
     objects as the references (mixed over their label posteriors, Eq. 4) and
     as what "near compared to what" is measured against, so that no
-    hypothetical object changes another's value. A goal without constraints is
-    acceptable everywhere (1). Raises :class:`GroundingError` when the world
+    hypothetical object changes another's value. ``pinned`` maps a landmark
+    label to the id of the one object meant by it (a search covering one
+    building's region at a time), instead of the mixture. A goal without
+    constraints is acceptable everywhere (1). Raises :class:`GroundingError` when the world
     has no objects, or no object can be a reference the constraints name.
     """
     settings = settings or GroundingSettings()
@@ -439,8 +443,19 @@ def hypothetical_acceptance(
     context = labels.posterior(goal.label)
     candidate_weights = np.concatenate([context if context.sum() > 0 else np.ones(real), np.zeros(count)])
     graded = dataclasses.replace(settings, composition="graded")
+    index = {object_id: k for k, object_id in enumerate(world.ids)}
+    unknown = [object_id for object_id in (pinned or {}).values() if object_id not in index]
+    if unknown:
+        raise GroundingError("no_candidate", f"no object {unknown[0]!r} in the world to be the landmark")
     grounder = _Grounder(
-        world_geometry(objects), extended, pose, weights, graded, ids, candidate_weights=candidate_weights
+        world_geometry(objects),
+        extended,
+        pose,
+        weights,
+        graded,
+        ids,
+        candidate_weights=candidate_weights,
+        pinned={label: index[object_id] for label, object_id in (pinned or {}).items()},
     )
     return grounder.evaluate(goal.constraints, "goal", goal.label)[real:]
 

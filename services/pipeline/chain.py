@@ -4,38 +4,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-from numpy.typing import NDArray
-
-from common.pathcost import PathCostFn, PathCostQuery
 from common.scene import Pose
 from common.tbs import parse
 from common.world import World
-from services.grounding.inference import GroundingResult, GroundingSettings, PathCostUnavailable, ground
+from services.grounding.inference import GroundingResult, GroundingSettings, ground
 from services.grounding.relations import RelationWeights
-from services.planning.errors import PlanningError
-from services.planning.pathcost import path_costs
+from services.planning.pathcost import planner_path_costs
 from services.planning.planner import PlannedPath, Planner, default_planner
 from services.planning.vantage import Vantage, ViewConfig, choose_vantage
 
 __all__ = ["PlannedCommand", "ground_text", "plan_text", "planner_path_costs"]
-
-
-def planner_path_costs(planner: Planner | None = None) -> PathCostFn:
-    """The planner core's path costs c_ij, in-process (``planner``, else the default one).
-
-    A planning error becomes :class:`PathCostUnavailable`, so that grounding
-    goes on without the factor and says so, as it does when the planning
-    service cannot answer.
-    """
-
-    def costs(world: World, pose: Pose, query: PathCostQuery) -> NDArray[np.float64]:
-        try:
-            return path_costs(world, pose, query, planner=planner)
-        except PlanningError as error:
-            raise PathCostUnavailable(str(error)) from None
-
-    return costs
 
 
 def ground_text(

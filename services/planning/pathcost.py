@@ -5,14 +5,31 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from common.pathcost import PathCostQuery
+from common.pathcost import PathCostFn, PathCostQuery, PathCostUnavailable
 from common.scene import Pose
 from common.world import World
 from services.planning.errors import PlanningError
 from services.planning.modes import terms_for
 from services.planning.planner import GoalRegion, Planner, check_route, default_planner
 
-__all__ = ["path_costs"]
+__all__ = ["path_costs", "planner_path_costs"]
+
+
+def planner_path_costs(planner: Planner | None = None) -> PathCostFn:
+    """The planner core's path costs c_ij, in-process (``planner``, else the default one).
+
+    A planning error becomes :class:`~common.pathcost.PathCostUnavailable`, so
+    that grounding goes on without the factor and says so, as it does when the
+    planning service cannot answer.
+    """
+
+    def costs(world: World, pose: Pose, query: PathCostQuery) -> NDArray[np.float64]:
+        try:
+            return path_costs(world, pose, query, planner=planner)
+        except PlanningError as error:
+            raise PathCostUnavailable(str(error)) from None
+
+    return costs
 
 
 def path_costs(

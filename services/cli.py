@@ -49,6 +49,10 @@ COMMANDS: dict[str, Entry] = {
         "search a scene for what a command names: simulated sensing, the robot driven until it is found",
         ("services.executive.cli",),
     ),
+    "drive": Entry(
+        "run any command with the robot in the loop: simulated sensing, grounding redone as things appear",
+        ("services.executive.cli",),
+    ),
     "evaluate": Entry(
         "ground the hand-judged held-out commands: accuracy per relation and per scale, beside the paper's",
         ("services.pipeline.evaluate",),

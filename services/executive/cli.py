@@ -1,4 +1,5 @@
-"""``tbsnav search``: a search command run offline, the robot simulated (sensing from the scene's truth)."""
+"""``tbsnav search`` and ``tbsnav drive``: commands run offline with the robot in the loop, simulated (sensing
+from the scene's truth)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from typing import TYPE_CHECKING
 
 from common.errors import UserError
 from common.tbs import parse
+from services.executive.drive import MAX_STEPS, DriveConfig, DriveOutcome, DriveProgress, run_command
 from services.executive.search import (
     STRATEGIES,
     SearchConfig,
@@ -27,7 +29,7 @@ from services.planning.options import add_planner_arguments, planner_from_argume
 if TYPE_CHECKING:
     from common.commands import Commands
 
-__all__ = ["format_search", "register"]
+__all__ = ["format_drive", "format_search", "register"]
 
 
 def format_search(outcome: SearchOutcome) -> str:
@@ -38,6 +40,49 @@ def format_search(outcome: SearchOutcome) -> str:
         "path: " + " ".join(f"({x:.1f}, {y:.1f})" for x, y in _thinned(outcome.waypoints)),
     ]
     return "\n".join(lines)
+
+
+def format_drive(outcome: DriveOutcome) -> str:
+    """A person's reading of a driven command: the answer, each regrounding, the path driven."""
+    lines = [outcome.message]
+    lines += [f"  at {r.at_m:.0f} m: {r.reason}" for r in outcome.regroundings]
+    lines.append(f"ended: {outcome.ended}; legs: {outcome.steps}; driven: {outcome.length_m:.1f} m")
+    lines.append("path: " + " ".join(f"({x:.1f}, {y:.1f})" for x, y in _thinned(outcome.waypoints)))
+    return "\n".join(lines)
+
+
+def _steps(text: str) -> int:
+    """``--max-steps``: a whole number of legs in [1, MAX_STEPS]."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of legs, got {text!r}") from None
+    if not 1 <= value <= MAX_STEPS:
+        raise argparse.ArgumentTypeError(f"expected 1 to {MAX_STEPS} legs, got {value}")
+    return value
+
+
+def _run_drive(args: argparse.Namespace) -> int:
+    scene = scene_from_arguments(args)
+    command = parse(args.text)
+    config = DriveConfig(search=SearchConfig(max_steps=args.max_steps))
+    robot = SimulatedRobot(Perceiver(scene, sensed=True, seed=args.seed))
+
+    def tell(progress: DriveProgress) -> None:
+        if not args.json:
+            print(progress.message, flush=True)
+
+    outcome = run_command(
+        command,
+        robot,
+        planner=planner_from_arguments(args),
+        config=config,
+        settings=settings_from_arguments(args),
+        weights=resolve_weights(args.profile, args.feature_set),
+        on_progress=tell,
+    )
+    print(json.dumps(outcome.summary()) if args.json else format_drive(outcome))
+    return 0
 
 
 def _thinned(points: Sequence[tuple[float, float]], most: int = 12) -> list[tuple[float, float]]:
@@ -104,3 +149,28 @@ def register(commands: Commands) -> None:
         help="print one JSON object: found (id, label, probability, centre, or null), path, covered, steps",
     )
     search.set_defaults(run=_run_search)
+
+    drive = commands.add(
+        "drive",
+        description="Run any TBS command (navigate, observe, search) with the robot in the loop: simulated "
+        "sensing from the scene's truth, the robot driven along its plan, grounding redone when what it "
+        "senses can change the answer (the plan replaced when the goal changes). A goal not yet seen is "
+        "first looked for where the command says it is. Without --scene, the embedded default scene.",
+    )
+    add_command_arguments(drive, "navigate to the car behind the building")
+    add_planner_arguments(drive)
+    drive.add_argument("--seed", type=int, default=0, help="seed of the sensing noise (default: 0)")
+    drive.add_argument(
+        "--max-steps",
+        type=_steps,
+        default=SearchConfig.max_steps,
+        metavar="N",
+        help=f"most legs driven, looking and going (1 to {MAX_STEPS}; default {SearchConfig.max_steps})",
+    )
+    drive.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object: goal (id, label, probability, centre, or null), reached, ended, path, "
+        "regroundings (at_m, goal, probability, reason), message",
+    )
+    drive.set_defaults(run=_run_drive)

@@ -43,7 +43,9 @@ __all__ = [
     "SearchRobot",
     "Sensed",
     "SimulatedRobot",
+    "first_leg",
     "landmark_candidates",
+    "landmark_words",
     "mark_seen",
     "run_search",
     "search_region",
@@ -212,8 +214,9 @@ class SearchOutcome:
     message: str
     ended: str
     """``found``, ``covered``, ``exhausted`` (nothing more in reach to see), ``steps`` or ``cancelled``."""
-    landmarks: tuple[tuple[str, float], ...] = ()
-    """An ambiguous landmark's objects whose regions were searched in turn, each with the share covered."""
+    landmarks: tuple[tuple[str, float, float], ...] = ()
+    """An ambiguous landmark's objects whose regions were searched in turn: each one's id, the share of its
+    region seen, and the metres driven when the search moved on from it (or ended)."""
 
     def summary(self) -> dict[str, Any]:
         """The ``tbsnav search --json`` object."""
@@ -340,7 +343,7 @@ def landmark_candidates(
     return label, [world.objects[int(kept[i])].id for i in order if prior[i] >= share * top]
 
 
-def _landmark_words(command: Command, world: World, pinned: dict[str, str] | None = None) -> str:
+def landmark_words(command: Command, world: World, pinned: dict[str, str] | None = None) -> str:
     """The constraint in words with each landmark's object (``pinned``, else its likeliest): "behind
     building 5"."""
     if command.goal.constraints is None:
@@ -390,7 +393,7 @@ def _article(words: str) -> str:
     return "an" if words[:1].lower() in "aeiou" else "a"
 
 
-def _leg(waypoints: Sequence[tuple[float, float]], most_m: float) -> list[tuple[float, float]]:
+def first_leg(waypoints: Sequence[tuple[float, float]], most_m: float) -> list[tuple[float, float]]:
     """The waypoints after the first, cut where the path has run ``most_m`` metres."""
     points = np.asarray(waypoints, dtype=np.float64)
     kept: list[tuple[float, float]] = []
@@ -448,7 +451,7 @@ def run_search(
     sensed = robot.sense()
     start = sensed.pose
     waypoints: list[tuple[float, float]] = [(float(start.x), float(start.y))]
-    searched: list[tuple[str, float]] = []
+    searched: list[tuple[str, float, float]] = []
     """The landmarks whose regions were covered, one by one, and the share of each seen."""
     pinned: dict[str, str] | None = None
 
@@ -456,7 +459,7 @@ def run_search(
         """Pin the next landmark to search round (an ambiguous one); False when none is left."""
         nonlocal pinned
         label, ids = landmark_candidates(command, world, start.xy, config.ambiguous_share)
-        done = {object_id for object_id, _ in searched}
+        done = {entry[0] for entry in searched}
         if len(ids) < 2 and not searched:  # one landmark, or none: the region as the mixture gives it
             pinned = None
             return True
@@ -478,21 +481,22 @@ def run_search(
         mass = region.mass
         return float((mass * seen).sum() / mass.sum())
 
-    def rounds() -> list[tuple[str, float]]:
-        """The landmarks searched round, in turn, with the share of each one's region seen."""
-        return [*searched, *([] if pinned is None else [(*pinned.values(), covered())])]
+    def rounds() -> list[tuple[str, float, float]]:
+        """The landmarks searched round, in turn, with the share of each one's region seen and the metres."""
+        current = [] if pinned is None else [(*pinned.values(), covered(), path_length(waypoints))]
+        return [*searched, *current]
 
     def outcome(found: FoundObject | None, ended: str) -> SearchOutcome:
         length = path_length(waypoints)
         share = covered()
-        where = _landmark_words(command, sensed.world, pinned)
+        where = landmark_words(command, sensed.world, pinned)
         done = rounds()
         if done and found is None:
             # An ambiguous landmark: name every object searched round, with its share.
             leaf = next(leaves(command.goal.constraints))  # type: ignore[arg-type]
             area = ", then ".join(
                 f"{part:.0%} of the area {leaf.relation} {label_words(leaf.label)} {object_id}"
-                for object_id, part in done
+                for object_id, part, _ in done
             )
             share = done[-1][1]
         else:
@@ -533,7 +537,7 @@ def run_search(
         if covered() >= config.covered_enough:
             if pinned is None:
                 return outcome(None, "covered")
-            searched.append((*pinned.values(), covered()))
+            searched.append((*pinned.values(), covered(), path_length(waypoints)))
             if not pick_landmark(sensed.world):
                 return outcome(None, "covered")
             recompute(sensed.world)
@@ -549,7 +553,7 @@ def run_search(
         if strategy == "centre" and np.hypot(*(target.xy - sensed.pose.xy)) <= config.cell_m:
             # The baseline has reached the region's centre and looked round (the LADAR sees all round).
             return outcome(None, "exhausted")
-        leg = _leg(path, config.leg_m)
+        leg = first_leg(path, config.leg_m)
         poses = robot.drive_to(leg, until=lambda now: found_in(now.world) is not None)
         steps += 1
         sensed = robot.sense()

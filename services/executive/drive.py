@@ -425,10 +425,10 @@ def _reason(
         now = "none" if fresh.path_landmark is None else fresh.path_landmark.id
         return f"still going to {goal}, now by path landmark {now} (was {was})"
     guess = first if first is not None else before
-    since = "the best guess from the start" if guess is before else "the first guess"
-    tail = f"; {_named(command, guess.goal.id)} was {since}"
-    if guess is not before:
-        tail += f", {_named(command, before.goal.id)} the last"
+    if guess.goal.id == before.goal.id:
+        tail = f"; {_named(command, guess.goal.id)} was the best guess from the start"
+    else:
+        tail = f"; {_named(command, guess.goal.id)} was the first guess, {_named(command, before.goal.id)} the last"
     return f"now going to {goal}{tail}"
 
 

@@ -337,9 +337,9 @@ def landmark_candidates(
     kept, prior = reference_candidates(labels, label, reference_mass)
     centres = np.array([centroid(world.objects[int(k)].points) for k in kept]).reshape(-1, 2)
     distance = np.hypot(*(centres - xy).T)
-    # Probabilities within a percent are equals, so noise in the labels does not override distance.
-    order = sorted(range(len(kept)), key=lambda i: (-round(float(prior[i]), 2), float(distance[i])))
     top = float(prior.max())
+    # Probabilities within a tenth of the likeliest's are equals: noise in the labels does not override distance.
+    order = sorted(range(len(kept)), key=lambda i: (-round(float(prior[i]) / top, 1), float(distance[i])))
     return label, [world.objects[int(kept[i])].id for i in order if prior[i] >= share * top]
 
 

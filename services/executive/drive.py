@@ -428,7 +428,8 @@ def _reason(
     if guess.goal.id == before.goal.id:
         tail = f"; {_named(command, guess.goal.id)} was the best guess from the start"
     else:
-        tail = f"; {_named(command, guess.goal.id)} was the first guess, {_named(command, before.goal.id)} the last"
+        was, last = _named(command, guess.goal.id), _named(command, before.goal.id)
+        tail = f"; {was} was the first guess, {last} the last"
     return f"now going to {goal}{tail}"
 
 

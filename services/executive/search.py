@@ -338,7 +338,7 @@ def landmark_candidates(
     centres = np.array([centroid(world.objects[int(k)].points) for k in kept]).reshape(-1, 2)
     distance = np.hypot(*(centres - xy).T)
     top = float(prior.max())
-    # Probabilities within a tenth of the likeliest's are equals: noise in the labels does not override distance.
+    # Within a tenth of the likeliest's probability they are equals: label noise does not override distance.
     order = sorted(range(len(kept)), key=lambda i: (-round(float(prior[i]) / top, 1), float(distance[i])))
     return label, [world.objects[int(kept[i])].id for i in order if prior[i] >= share * top]
 

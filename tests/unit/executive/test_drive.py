@@ -119,9 +119,8 @@ def test_the_step_budget_and_cancelling_end_the_command_clearly(planner):
         calls.append(1)
         return len(calls) > 2
 
-    outcome = run_command(
-        parse("navigate to the person behind the building"), robot_on(HIDDEN), planner=planner, cancelled=cancelled
-    )
+    command = parse("navigate to the person behind the building")
+    outcome = run_command(command, robot_on(HIDDEN), planner=planner, cancelled=cancelled)
     assert outcome.ended == "cancelled" and "cancelled" in outcome.message and outcome.goal is None
 
 
@@ -183,7 +182,7 @@ def test_max_steps_is_a_whole_number_in_range_or_a_clear_error(value):
     text = str(value)
     try:
         steps = _steps(text)
-    except Exception as error:  # noqa: BLE001 - the assertion says which errors are allowed
+    except Exception as error:
         assert type(error).__name__ == "ArgumentTypeError" and str(error).startswith("expected")
     else:
         assert 1 <= steps <= MAX_STEPS and steps == int(text)

@@ -613,7 +613,8 @@ class SearchResult(_Stamped, tag=schemas.SEARCH_RESULT, kw_only=True):
 
     ``ended`` is ``found``, ``covered`` (the region seen, nothing found), ``exhausted`` (nothing more in
     reach to bring into view), ``steps`` (the most legs driven), ``cancelled`` (a new command or a Stop)
-    or ``failed`` (the search could not run; ``message`` says why).
+    or ``failed`` (the search could not run; ``message`` says why); a navigate or observe command run
+    with the robot in the loop also ends ``reached`` (``found`` is then its goal) or ``not found``.
     """
 
     command_id: CommandId
@@ -622,17 +623,19 @@ class SearchResult(_Stamped, tag=schemas.SEARCH_RESULT, kw_only=True):
     length_m: NonNegative
     covered: Probability
     steps: Count
-    ended: Literal["found", "covered", "exhausted", "steps", "cancelled", "failed"]
+    ended: Literal["found", "covered", "exhausted", "steps", "cancelled", "failed", "reached", "not found"]
     message: Text
 
 
 class Stop(_Stamped, tag=schemas.STOP, kw_only=True):
     """Stop the robot: a running search is cancelled (and answered as such), the drive ended.
 
-    ``client`` is who asked (the chat's id).
+    ``client`` is who asked (the chat's id); ``home``: then drive the robot back to where the executive
+    first saw it (its start).
     """
 
     client: Annotated[str, msgspec.Meta(max_length=128)]
+    home: bool = False
 
 
 RECORDS: dict[str, type[Message]] = {

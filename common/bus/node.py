@@ -113,12 +113,15 @@ class Node:
         if self._stop_publisher is None:
             self._stop_publisher = self.publisher("stop")
 
-    def stop_robot(self, client: str) -> None:
+    def stop_robot(self, client: str, *, home: bool = False) -> None:
         """Publish a Stop as ``client``: the running search is cancelled (its answer says what it covered)
-        and the robot stops. The node must declare publishing ``stop``."""
+        and the robot stops (then, with ``home``, drives back to its start). The node must declare
+        publishing ``stop``."""
         self.declare_stop()
         assert self._stop_publisher is not None
-        self._stop_publisher.put(messages.Stop(stamp_ns=codec.now_ns(), source=self.name, client=client))
+        self._stop_publisher.put(
+            messages.Stop(stamp_ns=codec.now_ns(), source=self.name, client=client, home=home)
+        )
 
     def _failure(self, message: str, text: str) -> messages.CommandReply:
         return messages.CommandReply(

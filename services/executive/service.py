@@ -1,4 +1,5 @@
-"""The executive service: runs search commands on the bus, driving the robot through perception."""
+"""The executive service: runs commands with the robot in the loop on the bus, driving it through perception
+(every search; navigate and observe too when the gateway sends them, in a system that senses)."""
 
 from __future__ import annotations
 
@@ -19,15 +20,11 @@ from common.codec import now_ns
 from common.errors import UserError
 from common.keys import Keys
 from common.scene import Pose
-from services.executive.search import (
-    SearchConfig,
-    SearchOutcome,
-    SearchProgress,
-    Sensed,
-    run_search,
-    way_blocked,
-)
+from services.executive.drive import DriveConfig, DriveOutcome, DriveProgress, run_command
+from services.executive.search import SearchConfig, Sensed, way_blocked
 from services.planning.costmap import PlanningConfig
+from services.planning.errors import PlanningError
+from services.planning.modes import terms_for
 from services.planning.options import add_planner_arguments
 from services.planning.planner import Planner, warm_up
 
@@ -127,6 +124,8 @@ class ExecutiveService(Service):
         self.config = config or SearchConfig()
         self.speed_mps = speed_mps
         self._running: tuple[threading.Thread, threading.Event] | None = None
+        self._home: Pose | None = None
+        """Where the robot stood when the first command came: where a Stop with ``home`` drives it back."""
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -173,6 +172,8 @@ class ExecutiveService(Service):
     def on_search(self, message: messages.SearchRequest) -> None:
         """Cancel any running search, then start this one on its own thread."""
         self._cancel(f"a new search ({message.command_id})")
+        if self._home is None:
+            self._home = self.latest.pose
         cancel = threading.Event()
         thread = threading.Thread(
             target=self._search, args=(message, cancel), name=f"search-{message.command_id[:8]}", daemon=True
@@ -188,6 +189,23 @@ class ExecutiveService(Service):
         """A Stop: cancel the running search and stop the robot."""
         self._cancel(f"a stop from {message.client or 'a client'}")
         self.drive([], self.speed_mps)
+        if message.home:
+            self._go_home()
+
+    def _go_home(self) -> None:
+        """Drive back to where the robot stood when the first command came, by the quickest path."""
+        world, pose, home = self.latest.world, self.latest.pose, self._home
+        if world is None or pose is None or home is None:
+            self.log.info("home: no command has moved the robot yet")
+            return
+        try:
+            field = self.planner.cost_field(world, pose.xy, terms_for(None, None), None, pose.yaw)
+            path = self.planner.plan_between(field, pose.xy, home.xy, world)
+        except PlanningError as error:
+            self.report("no_path", f"cannot drive home to ({home.x:.1f}, {home.y:.1f}): {error}")
+            return
+        self.log.info("driving home to (%.1f, %.1f), %.1f m", home.x, home.y, path.length_m)
+        self.drive(list(path.waypoints[1:]), self.speed_mps)
 
     def drive(self, waypoints: list[tuple[float, float]], speed_mps: float) -> None:
         """Send a drive to perception (an empty list stops the robot)."""
@@ -210,7 +228,7 @@ class ExecutiveService(Service):
         command_id = request.command_id
         robot = BusRobot(self, cancel, self.speed_mps, clearance_m=self.planner.config.robot_radius / 2)
 
-        def tell(progress: SearchProgress) -> None:
+        def tell(progress: DriveProgress) -> None:
             self.progress.put(
                 messages.SearchProgress(
                     stamp_ns=now_ns(),
@@ -228,11 +246,11 @@ class ExecutiveService(Service):
 
         self.log.info("search %s: %s", command_id, request.text)
         try:
-            outcome = run_search(
+            outcome = run_command(
                 request.command,
                 robot,
                 planner=self.planner,
-                config=self.config,
+                config=DriveConfig(search=self.config),
                 on_progress=tell,
                 cancelled=cancel.is_set,
             )
@@ -273,10 +291,10 @@ def _share(value: float) -> float:
     return min(1.0, max(0.0, value))
 
 
-def _result_message(outcome: SearchOutcome, command_id: str, *, source: str) -> messages.SearchResult:
-    """The ``tbsnav.SearchResult/1`` message of a search's outcome, stamped now."""
+def _result_message(outcome: DriveOutcome, command_id: str, *, source: str) -> messages.SearchResult:
+    """The ``tbsnav.SearchResult/1`` message of a command's outcome, stamped now (``found``: its goal)."""
     summary = outcome.summary()
-    found = outcome.found
+    found = outcome.goal
     return messages.SearchResult(
         stamp_ns=now_ns(),
         source=source,
@@ -286,7 +304,7 @@ def _result_message(outcome: SearchOutcome, command_id: str, *, source: str) -> 
         else messages.FoundObject(found.id, found.label, _share(found.probability), list(found.centre)),
         waypoints=summary["path"]["waypoints"],
         length_m=summary["path"]["length_m"],
-        covered=_share(outcome.covered),
+        covered=_share(outcome.covered or 0.0),
         steps=outcome.steps,
         ended=outcome.ended,  # type: ignore[arg-type]
         message=outcome.message,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import queue
 import threading
 import uuid
@@ -27,12 +28,14 @@ HELP = """\
 Type a command, e.g.:  navigate covertly around the building to the car left of the fire hydrant
   /scene          what the robot sees: each object, its labels and position
   /scene FILE.png the same, as a picture
-  /stop           stop the robot: a running search ends and says what it covered
+  /stop           stop the robot: a running command ends and says what it covered (Ctrl-C too)
+  /home           stop, and drive the robot back to where it started
   /help           this help
   /quit           leave (Ctrl-D works too)
 After a question ("Which car do you mean?") answer with a number, "the first one" or an object id.
 A search ("search for the person behind the building") runs while you type: its progress is shown,
-its answer comes when it ends; a new command or /stop cancels it."""
+its answer comes when it ends; a new command or /stop cancels it. When the robot senses as it drives,
+every command runs that way."""
 
 
 class ChatClient(Node):
@@ -84,17 +87,30 @@ class ChatClient(Node):
             self._progress_subscriber = None
         super().close()
 
-    def stop(self) -> None:
-        """Stop the robot: the running search is cancelled and answers what it covered."""
-        self.stop_robot(self.client_id)
+    def stop(self, *, home: bool = False) -> None:
+        """Stop the robot: the running search is cancelled and answers what it covered; ``home``: then
+        drive it back to its start."""
+        self.stop_robot(self.client_id, home=home)
 
-    def send(self, text: str) -> messages.CommandReply:
+    def senses(self) -> bool:
+        """Whether perception senses as the robot drives (then every command runs with the robot in the
+        loop and answers when it ends); False when the world cannot be had."""
+        try:
+            return self.world().mode == "sensed"
+        except QueryFailed:
+            return False
+
+    def send(self, text: str, *, driven: bool = False) -> messages.CommandReply:
         """Send one line to the gateway and return its reply, or the ``error`` reply made here when the
         gateway did not give one (:meth:`common.bus.Node.send_command`; see :meth:`answered`).
 
         A search waits up to ``search_timeout`` (its answer comes when it
-        ends), anything else ``timeout``.
+        ends), and so does every command (``driven``) when perception senses
+        as the robot drives (:meth:`senses`); anything else ``timeout``.
         """
+        if driven or (not is_search(text) and self.senses()):
+            # With the robot in the loop every command answers when it ends, as a search does.
+            return self.send_command(text, self.client_id, self.search_timeout)
         return self.send_command(text, self.client_id, self.timeout, search_timeout=self.search_timeout)
 
     def answered(self, reply: messages.CommandReply) -> bool:
@@ -180,11 +196,14 @@ class ChatSession:
         elif line == "/stop":
             self.client.stop()
             self.output("stop sent")
+        elif line == "/home":
+            self.client.stop(home=True)
+            self.output("stop sent; the robot drives back to its start")
         elif line.startswith("/scene"):
             self._scene(line[len("/scene") :].strip())
         elif line.startswith("/"):
             self.output(f"unknown command {line.split()[0]}; /help lists them")
-        elif is_search(line):
+        elif is_search(line) or self.client.senses():
             self._search(line)
         else:
             self.output(format_reply(self.client.send(line)))
@@ -197,10 +216,13 @@ class ChatSession:
             self._printer = threading.Thread(target=self._print_progress, name="chat-progress", daemon=True)
             self._printer.start()
         thread = threading.Thread(
-            target=lambda: self.output(format_reply(self.client.send(line))), name="chat-search", daemon=True
+            target=lambda: self.output(format_reply(self.client.send(line, driven=True))),
+            name="chat-search",
+            daemon=True,
         )
         self.searches.append(thread)
-        self.output("searching; progress follows (/stop or a new command cancels)")
+        doing = "searching" if is_search(line) else "driving"
+        self.output(f"{doing}; progress follows (/stop, Ctrl-C or a new command cancels)")
         thread.start()
 
     def _print_progress(self) -> None:
@@ -228,6 +250,12 @@ class ChatSession:
             self.output(f"cannot see the world: {error}. Is perception running?")
             return
         self.output(world_listing(world))
+        try:
+            pose = self.client.pose()
+        except QueryFailed:
+            pass
+        else:
+            self.output(f"robot at ({pose.x:.1f}, {pose.y:.1f}), facing {math.degrees(pose.yaw):.0f}°")
         if target:
             if self.draw_scene is None:
                 self.output("pictures are not available here")
@@ -248,6 +276,10 @@ class ChatSession:
                 return
             except KeyboardInterrupt:
                 self.output("")
+                if any(thread.is_alive() for thread in self.searches):
+                    # Ctrl-C ends the running command, as /stop does: the robot must not drive on.
+                    self.client.stop()
+                    self.output("stop sent")
                 continue
             if not self.handle(line):
                 return

@@ -48,6 +48,8 @@ class ConversationSettings:
 
     ``deadline_s``: how long a command may take before a ``timeout`` reply;
     ``search_deadline_s``: the same for a search, which drives the robot round.
+    ``in_the_loop``: navigate and observe go to the executive too, which
+    drives them with the robot sensing on the way (a system that senses).
     ``clarify_ratio``: ask which object is meant when the second goal's
     probability is at least this fraction of the first's. ``candidates``: how
     many objects a clarify (or ok) reply lists. ``clarify_ttl_s``: how long a
@@ -65,6 +67,7 @@ class ConversationSettings:
     clarify_ttl_s: float = 300.0
     remembered: int = 10_000
     max_clarifications: int = 10_000
+    in_the_loop: bool = False
 
 
 @dataclass
@@ -335,9 +338,24 @@ class Conversation:
         """The most recently answered command ids (at most ``settings.remembered``) and their status."""
 
     # -- liveliness --
-    def liveliness(self, service: str, alive: bool) -> None:
-        """A service's liveliness token appeared (``alive``) or went."""
+    def liveliness(self, service: str, alive: bool) -> Replies:
+        """A service's liveliness token appeared (``alive``) or went; an executive that went (it stopped or
+        was killed) answers every command it was driving: ``error``, saying so, not a silent wait."""
         (self.alive.add if alive else self.alive.discard)(service)
+        if alive or service != EXECUTIVE_SERVICE or not self.searches:
+            return {}
+        reason = (
+            "the executive stopped while it drove this command (the robot finishes at most its current leg); "
+            "send the command again once it is back"
+        )
+        replies = {
+            search.command_id: self.refusal(search.command_id, reason, search.text, search.command)
+            for search in self.searches.values()
+        }
+        for command_id in replies:
+            self._remember(command_id, "error")
+        self.searches.clear()
+        return replies
 
     def not_alive(self) -> list[str]:
         """The needed services whose token is missing now, in the order of ``services``."""
@@ -374,7 +392,7 @@ class Conversation:
             command = parse(text)
         except UserError as error:
             return self._answered_at_once(self.refusal(command_id, str(error), text))
-        if command.action == "search":
+        if command.action == "search" or self.settings.in_the_loop:
             return self._search(text, client, command, now, command_id=command_id)
         return self._dispatch(text, client, command, now, command_id=command_id)
 
@@ -408,7 +426,9 @@ class Conversation:
         if pending is None:
             self.log.debug("ignored a search result about command %s, not in flight", message.command_id)
             return {}
-        status: Literal["ok", "error"] = "error" if message.ended in ("cancelled", "failed") else "ok"
+        status: Literal["ok", "error"] = (
+            "error" if message.ended in ("cancelled", "failed", "not found") else "ok"
+        )
         self._remember(pending.command_id, status)
         goal = (
             None
@@ -426,7 +446,7 @@ class Conversation:
                 message=message.message[:1].upper() + message.message[1:] + ".",
                 command_id=pending.command_id,
                 text=pending.text,
-                action="search",
+                action=pending.command.action,
                 mode=pending.command.mode,
                 goal=goal,
                 goal_distribution=[] if goal is None else [goal],

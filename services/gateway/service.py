@@ -78,6 +78,12 @@ class GatewayService(Service):
             default=defaults.candidates,
             help=f"objects listed in clarify and ok replies (default {defaults.candidates})",
         )
+        parser.add_argument(
+            "--in-the-loop",
+            action="store_true",
+            help="send navigate and observe commands to the executive too, which drives them with the robot "
+            "sensing as it goes (set by tbsnav up --sensed)",
+        )
         # For tests only: hold each Grounding this long before handling it, so that its Plan wins the
         # race to the gateway (the order Zenoh does not guarantee across publishers).
         parser.add_argument("--debug-delay-grounding", type=float, default=0.0, help=argparse.SUPPRESS)
@@ -96,6 +102,7 @@ class GatewayService(Service):
             search_deadline_s=args.search_deadline,
             clarify_ratio=args.clarify_ratio,
             candidates=args.candidates,
+            in_the_loop=args.in_the_loop,
         )
         return cls(session, keys, settings, delay_grounding_s=args.debug_delay_grounding)
 
@@ -124,7 +131,7 @@ class GatewayService(Service):
 
     # -- inputs --
     def on_liveliness(self, service: str, alive: bool) -> None:
-        self.conversation.liveliness(service, alive)
+        self._send(self.conversation.liveliness(service, alive))
 
     def on_request(
         self, request: messages.CommandRequest, responder: Responder

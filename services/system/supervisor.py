@@ -417,6 +417,8 @@ def service_args_from(items: Sequence[str], scene: str | None, sensed: bool) -> 
         perception[:0] = ["--scene", scene]
     if sensed:
         perception.append("--sensed")
+        # A robot that senses runs every command in the loop: the executive drives navigate and observe too.
+        extra.setdefault("gateway", []).append("--in-the-loop")
     return extra
 
 

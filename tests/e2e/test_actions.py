@@ -1,10 +1,14 @@
-"""Search and observe through `tbsnav up` (simulated sensing) and the chat: found behind the building after
-driving round it, progress shown while it runs, cancelled by a new command and by /stop."""
+"""Search, navigate and observe through `tbsnav up` (simulated sensing: every command with the robot in the
+loop) and the chat: found behind the building after driving round it, progress shown while it runs,
+cancelled by a new command, by /stop and by Ctrl-C; the robot's pose in /scene, /home; the executive killed
+mid-command answers it."""
 
 from __future__ import annotations
 
 import math
 import os
+import re
+import signal
 import threading
 from collections.abc import Iterator
 
@@ -51,15 +55,25 @@ def test_the_executive_yields_the_cpu_to_the_services_that_answer_commands(actio
     assert declared.service("executive").niceness > 0 == declared.service("planning").niceness
 
 
-def test_observe_answers_with_the_view(actions, session):
+def test_observe_runs_in_the_loop_and_ends_where_it_sees_the_goal(actions, session):
     keys = Keys(actions.robot)
-    views = Inbox(session, keys.view, messages.View)
+    results = Inbox(session, keys.search_result, messages.SearchResult)
     reply = actions.client(session).send("observe the car")
-    assert reply.status == "ok", reply
-    view = views.next(lambda v: v.command_id == reply.command_id)
-    assert view.target == reply.goal.id and view.visible_fraction > 0.2
-    assert reply.path.waypoints[-1] == pytest.approx([view.pose.x, view.pose.y], abs=1e-3)
-    assert view.reason in reply.message
+    assert reply.status == "ok" and reply.action == "observe", reply
+    assert reply.message.startswith("Observing car ")
+    result = results.next(lambda r: r.command_id == reply.command_id)
+    assert result.ended == "reached" and result.found is not None and result.found.id == reply.goal.id
+    go_home(actions.client(session), session, actions.robot)
+
+
+START = (12.0, 0.0)
+
+
+def go_home(client, session: zenoh.Session, robot: str) -> None:
+    """Send the robot back to its start (/home), and wait till it is there: the next test starts from it."""
+    poses = Inbox(session, Keys(robot).pose, messages.RobotPose)
+    client.stop(home=True)
+    poses.next(lambda p: math.dist((p.x, p.y), START) < 0.05, timeout=60)
 
 
 def test_search_finds_the_hidden_person_with_progress_on_its_own_key(actions, session):
@@ -79,6 +93,21 @@ def test_search_finds_the_hidden_person_with_progress_on_its_own_key(actions, se
         progress.append(client.progress.get())
     assert [p.step for p in progress] == list(range(1, result.steps + 1))
     assert all(p.command_id == reply.command_id for p in progress)
+    client.close()
+
+
+def test_navigate_in_the_loop_goes_to_the_person_and_home_brings_the_robot_back(actions, session):
+    keys = Keys(actions.robot)
+    results = Inbox(session, keys.search_result, messages.SearchResult)
+    client = actions.client(session, "walker")
+    client.follow_progress()
+    reply = client.send("navigate to the person behind the building")
+    assert reply.status == "ok" and reply.action == "navigate", reply
+    assert reply.message.startswith("Reached person "), reply.message
+    result = results.next(lambda r: r.command_id == reply.command_id)
+    assert result.found is not None and math.dist(result.found.centre, PERSON) < 0.8
+    assert math.dist(result.waypoints[-1], PERSON) < 2.0 and not client.progress.empty()
+    go_home(client, session, actions.robot)
     client.close()
 
 
@@ -142,3 +171,55 @@ def test_quitting_the_chat_during_a_search_stops_it_and_leaves_cleanly(actions):
     text = "".join(printed)
     assert "a search is running: stopping it before leaving" in text
     assert "[error] Search cancelled after " in text and "Traceback" not in text, text
+
+
+def test_scene_shows_the_pose_ctrl_c_stops_a_running_command_and_home_drives_back(actions, session):
+    printed: list[str] = []
+    client = actions.client(session, "interrupter")
+    chat = ChatSession(client, output=printed.append)
+    chat.handle("/scene")
+    assert any(line.startswith("robot at (") for line in printed), printed
+    lines = iter(["search for the fire hydrant behind the building"])
+
+    def read(_prompt: str) -> str:
+        line = next(lines, None)
+        if line is not None:
+            return line
+        if not any(p.strip().startswith("step 1:") for p in printed):
+            wait_until(lambda: any(p.strip().startswith("step 1:") for p in printed), 60, "a progress line")
+            raise KeyboardInterrupt
+        chat.wait(timeout=60)
+        raise EOFError
+
+    chat.run(read=read)
+    assert "stop sent" in printed
+    (answer,) = [line for line in printed if line.startswith("[")]
+    assert answer.startswith("[error] Search cancelled after "), printed
+    poses = Inbox(session, Keys(actions.robot).pose, messages.RobotPose)
+    chat.handle("/home")
+    poses.next(lambda p: math.dist((p.x, p.y), START) < 0.05, timeout=60)
+    client.close()
+
+
+def test_the_executive_killed_mid_command_is_restarted_and_the_command_answered(actions, session):
+    client = actions.client(session, "victim")
+    client.follow_progress()
+    replies: dict[str, messages.CommandReply] = {}
+    thread = threading.Thread(
+        target=lambda: replies.update(sent=client.send("navigate to the fire hydrant behind the building"))
+    )
+    thread.start()
+    client.progress.get(timeout=60)  # it is driving
+    os.kill(actions.pids["executive"], signal.SIGKILL)
+    thread.join(timeout=60)
+    reply = replies["sent"]
+    assert reply.status == "error" and "the executive stopped while it drove this command" in reply.message
+    # Restarted, it runs the next command.
+    wait_until(
+        lambda: re.search(r"executive\s+pid\s+\d+\s+alive again", (actions.log_dir / "up.log").read_text()),
+        90,
+        "the executive restarted",
+    )
+    again = client.send("navigate to the building")
+    assert again.status == "ok" and again.message.startswith("Reached building "), again
+    client.close()

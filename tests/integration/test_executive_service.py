@@ -1,6 +1,6 @@
 """The executive over real Zenoh sessions, with the perception service driving a sensed robot: a search
-runs to its answer, progress on its own key; garbage, a command that is no search and a Stop are
-answered and the service serves on."""
+runs to its answer, progress on its own key; a navigate runs in the same loop; garbage and a Stop are
+answered (a Stop with home drives the robot back) and the service serves on."""
 
 from __future__ import annotations
 
@@ -77,13 +77,16 @@ def test_a_search_drives_the_robot_and_answers_after_garbage(bus, session_factor
     assert result.length_m > 10
 
 
-def test_a_command_that_is_no_search_and_a_stop_are_answered(bus, session_factory, keys):
+def test_a_navigate_runs_in_the_loop_a_stop_ends_a_search_and_home_drives_back(bus, session_factory, keys):
     _, publishers = bus
     results = Inbox(session_factory(), keys.search_result, messages.SearchResult)
-    wrong = request("navigate to the building")
-    publishers["search"].put(wrong)
-    failed = results.next(lambda r: r.command_id == wrong.command_id)
-    assert failed.ended == "failed" and "a navigate command is no search" in failed.message
+    poses = Inbox(session_factory(), keys.pose, messages.RobotPose)
+    start = load_scene(NOBODY).robot
+    going = request("navigate to the car")
+    publishers["search"].put(going)
+    reached = results.next(lambda r: r.command_id == going.command_id, timeout=60)
+    assert reached.ended == "reached" and reached.found is not None, reached.message
+    assert reached.message.startswith(f"reached car {reached.found.id}") and reached.length_m > 5
 
     progress = Inbox(session_factory(), keys.search_progress, messages.SearchProgress)
     long = request("search for the fire hydrant")
@@ -92,3 +95,8 @@ def test_a_command_that_is_no_search_and_a_stop_are_answered(bus, session_factor
     publishers["stop"].put(messages.Stop(stamp_ns=codec.now_ns(), source="tester", client="tester"))
     stopped = results.next(lambda r: r.command_id == long.command_id, timeout=30)
     assert stopped.ended == "cancelled" and stopped.message.startswith("search cancelled after ")
+
+    publishers["stop"].put(
+        messages.Stop(stamp_ns=codec.now_ns(), source="tester", client="tester", home=True)
+    )
+    poses.next(lambda p: abs(p.x - start.x) < 0.05 and abs(p.y - start.y) < 0.05, timeout=30)

@@ -251,10 +251,59 @@ def _outcome_fields(outcome: CaseOutcome) -> dict[str, Any]:
     }
 
 
+def _run_sensed(args: argparse.Namespace) -> int:
+    """``--sensed``: the robot runs, driven with simulated sensing, beside the oracle and the paper."""
+    from services.executive.robot_runs import (
+        ROBOT_RUNS,
+        load_robot_runs,
+        run_all,
+        summary,
+    )
+    from services.executive.robot_runs import report as runs_report
+
+    cases = load_robot_runs(args.set or ROBOT_RUNS)
+    if args.only:
+        cases = [c for c in cases if c.id.startswith(args.only) or c.scene_name == args.only]
+        if not cases:
+            raise UserError(f"--only {args.only!r}: no case id starts so and no scene is so named")
+    if not 1 <= args.max_steps <= 1000:
+        raise UserError(f"--max-steps: expected 1 to 1000 legs, got {args.max_steps}")
+
+    def tell(result: Any) -> None:
+        if not args.json:
+            mark = "best" if result.best else "valid" if result.valid else "miss"
+            print(
+                f"  {result.case.id}: {result.goal} ({mark}, {result.ended}, {result.driven_m:.0f} m)",
+                flush=True,
+            )
+
+    results = run_all(
+        cases,
+        Planner(),
+        seed=args.seed,
+        max_steps=args.max_steps,
+        settings=settings_from_arguments(args),
+        weights=resolve_weights(args.profile, args.feature_set),
+        on_result=tell,
+    )
+    if args.json:
+        print(json.dumps({"cases": [summary(r) for r in results]}))
+        return 0
+    scenes = len({c.scene_name for c in cases})
+    heading = (
+        f"{len(cases)} judged commands over {scenes} scenes, driven with simulated sensing "
+        f"(seed {args.seed}); oracle: the same command grounded with the whole world known"
+    )
+    print("\n".join(runs_report(results, heading)))
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
+    if args.sensed:
+        return _run_sensed(args)
     if not args.scale > 0:
         raise UserError(f"--scale: expected a positive factor, got {args.scale}")
-    cases = load_judged_set(args.set, args.scale)
+    cases = load_judged_set(args.set or JUDGED_SET, args.scale)
     settings = settings_from_arguments(args)
     weights = resolve_weights(args.profile, args.feature_set)
     outcomes = evaluate_cases(cases, settings, weights)
@@ -264,7 +313,8 @@ def _run(args: argparse.Namespace) -> int:
     factor = f"on (α {settings.alpha:g})" if settings.path_cost else "off"
     scenes = len({c.scene_name for c in cases})
     heading = (
-        f"{len(cases)} judged commands over {scenes} scenes ({Path(args.set).name}, scenes ×{args.scale:g}); "
+        f"{len(cases)} judged commands over {scenes} scenes ({Path(args.set or JUDGED_SET).name}, "
+        f"scenes ×{args.scale:g}); "
         f"composition {settings.composition}, features {weights.feature_set}, path-cost factor {factor}"
     )
     print("\n".join(report(outcomes, heading)))
@@ -276,10 +326,30 @@ def register(commands: Commands) -> None:
     parser = commands.add(
         "evaluate",
         description="Ground the hand-judged held-out commands and print how often the answer is the best "
-        "one and an acceptable one, per relation and per scale, beside the paper's figures.",
+        "one and an acceptable one, per relation and per scale, beside the paper's figures. With --sensed, "
+        "the robot experiment instead: judged commands driven with simulated sensing.",
     )
     parser.add_argument(
-        "--set", metavar="FILE", default=str(JUDGED_SET), help="judged set (default: shipped)"
+        "--set", metavar="FILE", default=None, help="judged set (default: the shipped one of the mode)"
+    )
+    parser.add_argument(
+        "--sensed",
+        action="store_true",
+        help="the robot runs instead: 5 scenes, 10 commands each (5 simple, 5 complex), each driven with "
+        "simulated sensing and the robot in the loop, beside the whole world known and the paper's robot",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="with --sensed: seed of the sensing noise")
+    parser.add_argument(
+        "--max-steps",
+        type=int,
+        default=40,
+        metavar="N",
+        help="with --sensed: most legs per command (default 40)",
+    )
+    parser.add_argument(
+        "--only",
+        metavar="ID|SCENE",
+        help="with --sensed: only the cases whose id starts so, or of that scene",
     )
     parser.add_argument(
         "--scale", type=float, default=1.0, help="multiply every scene by this factor first (default 1)"

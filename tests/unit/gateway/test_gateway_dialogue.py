@@ -410,6 +410,25 @@ def test_a_cancelled_search_answers_an_error_and_a_lost_one_times_out():
     assert "not alive when sent: executive" in lost["message"]
 
 
+def test_in_the_loop_navigate_goes_to_the_executive_and_a_lost_executive_answers_at_once():
+    talk = Conversation(ConversationSettings(in_the_loop=True), services=["executive"])
+    talk.liveliness("executive", True)
+    going = talk.receive("navigate to the car behind the building", "c1", now=0.0)
+    assert isinstance(going, SearchDispatch) and going.message.command.action == "navigate"
+    done = msgspec.structs.replace(search_result(going.command_id), ended="reached")
+    reply = wire(talk.on_search_result(done, 5.0))[going.command_id]
+    assert reply["status"] == "ok" and reply["action"] == "navigate"
+    # Killed while it drives: every command it had is answered, not left to its deadline.
+    again = talk.receive("observe the car", "c2", now=6.0)
+    assert talk.liveliness("planning", False) == {}
+    answers = wire(talk.liveliness("executive", False))
+    assert list(answers) == [again.command_id] and answers[again.command_id]["status"] == "error"
+    assert "the executive stopped while it drove this command" in answers[again.command_id]["message"]
+    assert talk.searches == {} and talk.expire(1000.0) == {}
+    # Not in the loop, a navigate is grounded and planned as always.
+    assert not isinstance(Conversation().receive("navigate to the car", "c3", now=0.0), SearchDispatch)
+
+
 def view(command_id):
     return messages.View(
         stamp_ns=5,

@@ -30,6 +30,7 @@ from services.executive.search import (
     SearchRobot,
     Sensed,
     first_leg,
+    label_key_in,
     landmark_words,
     run_search,
 )
@@ -147,7 +148,7 @@ def world_signature(command: Command, world: World, config: DriveConfig) -> Hash
     """What of ``world`` can change the command's answer, coarsely: each object that may carry one of the
     command's labels, its label probabilities in steps of ``label_step``, its centre and size in steps of
     ``place_m``. Grounding is redone only when this changes, not for every scan."""
-    symbols = sorted({label_key(command.goal.label), *_landmark_keys(command)})
+    symbols = sorted({label_key_in(name, world) for name in [command.goal.label, *_landmark_names(command)]})
     kept = []
     for obj in world.objects:
         masses = [sum(p for name, p in obj.labels.items() if label_key(name) == s) for s in symbols]
@@ -168,17 +169,17 @@ def world_signature(command: Command, world: World, config: DriveConfig) -> Hash
     return tuple(sorted(kept))
 
 
-def _landmark_keys(command: Command) -> list[str]:
+def _landmark_names(command: Command) -> list[str]:
     """The labels of every landmark the command names, its path landmark's too."""
     trees = [command.goal.constraints]
     path = command.path_constraints
     found = []
     if path is not None:
-        found.append(label_key(path.label))
+        found.append(path.label)
         trees.append(path.constraints)
     for tree in trees:
         if tree is not None:
-            found.extend(label_key(leaf.label) for leaf in leaves(tree))
+            found.extend(leaf.label for leaf in leaves(tree))
     return found
 
 
@@ -397,7 +398,7 @@ def _changed(command: Command, config: DriveConfig, signature: Hashable) -> Call
 
 def _confident(command: Command, world: World, least: float) -> bool:
     """Whether some object of ``world`` is the goal's label with probability at least ``least``."""
-    key = label_key(command.goal.label)
+    key = label_key_in(command.goal.label, world)
     return any(
         sum(p for name, p in o.labels.items() if label_key(name) == key) >= least for o in world.objects
     )

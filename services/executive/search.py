@@ -14,7 +14,7 @@ import shapely.ops
 from numpy.typing import NDArray
 
 from common.geometry import centroid
-from common.labels import label_key, label_words
+from common.labels import NAMED_OBJECTS, OBSTACLE_LABELS, label_key, label_words, read_label
 from common.raycast import Segments
 from common.route import Route
 from common.scene import Pose
@@ -44,6 +44,7 @@ __all__ = [
     "Sensed",
     "SimulatedRobot",
     "first_leg",
+    "label_key_in",
     "landmark_candidates",
     "landmark_words",
     "mark_seen",
@@ -362,6 +363,13 @@ def landmark_words(command: Command, world: World, pinned: dict[str, str] | None
     return " and ".join(parts)
 
 
+def label_key_in(name: str, world: World) -> str:
+    """The key of the label a command's name means in ``world``, read as grounding reads it: "cone" is a
+    ``TrafficCone``, "hydrant" a ``FireHydrant``."""
+    known = {label for obj in world.objects for label in obj.labels} | OBSTACLE_LABELS | NAMED_OBJECTS
+    return label_key(read_label(name, known).label)
+
+
 def _found(  # noqa: PLR0917 - private: one call shape
     command: Command,
     world: World,
@@ -371,7 +379,7 @@ def _found(  # noqa: PLR0917 - private: one call shape
     pinned: dict[str, str] | None = None,
     **grounding: Any,
 ) -> FoundObject | None:
-    key = label_key(command.goal.label)
+    key = label_key_in(command.goal.label, world)
     candidates = []
     for obj in world.objects:
         probability = sum(p for name, p in obj.labels.items() if label_key(name) == key)

@@ -25,7 +25,7 @@ from services.executive.drive import (
     run_command,
     world_signature,
 )
-from services.executive.search import SearchConfig, SimulatedRobot
+from services.executive.search import SearchConfig, SimulatedRobot, label_key_in
 from services.perception.sensing import Perceiver
 from services.planning.planner import Planner
 
@@ -186,3 +186,11 @@ def test_max_steps_is_a_whole_number_in_range_or_a_clear_error(value):
         assert type(error).__name__ == "ArgumentTypeError" and str(error).startswith("expected")
     else:
         assert 1 <= steps <= MAX_STEPS and steps == int(text)
+
+
+def test_a_goal_named_by_its_head_noun_is_the_label_the_world_carries():
+    cone = SceneObject("t1", ((0, 0), (0.5, 0), (0.5, 0.5)), {"TrafficCone": 0.8, "TrafficBarrel": 0.2})
+    world = World((cone,), (-5.0, -5.0, 5.0, 5.0))
+    assert label_key_in("Cone", world) == label_key_in("TrafficCone", world) == "trafficcone"
+    assert label_key_in("hydrant", World((), (-5.0, -5.0, 5.0, 5.0))) == "firehydrant"
+    assert label_key_in("Unicorn", world) == "unicorn"

@@ -217,10 +217,7 @@ def run_command(
     """
     config = config or DriveConfig()
     grounding = {"settings": settings, "weights": weights}
-    steps = 0
-    sensed = robot.sense()
-    start = sensed.pose
-    waypoints: list[tuple[float, float]] = [(float(start.x), float(start.y))]
+    start = robot.sense().pose
     regroundings: list[Regrounding] = []
 
     if command.action == "search":
@@ -246,7 +243,7 @@ def run_command(
         cancelled=cancelled,
         **grounding,
     )
-    waypoints = list(searched.waypoints)
+    waypoints: list[tuple[float, float]] = list(searched.waypoints)
     steps = searched.steps
     fallback = searched.found is None and searched.ended in ("covered", "exhausted")
     fallback = fallback and _confident(command, robot.sense().world, config.search.found_probability)

@@ -238,7 +238,7 @@ def run_command(
         looking,
         robot,
         planner=planner,
-        config=config.search,
+        config=dataclasses.replace(config.search, found_fits_absolutely=True),
         on_progress=None if on_progress is None else _search_teller(on_progress),
         cancelled=cancelled,
         **grounding,

@@ -83,6 +83,10 @@ class SearchConfig:
     """Most legs driven before the search gives up."""
     ambiguous_share: float = 0.5
     """Landmarks at least this share as probable as the likeliest are each searched round in turn."""
+    found_fits_absolutely: bool = False
+    """An object is found only where the command is at least ``region_level`` acceptable (not merely the
+    region's own level, which is lower when no place is that acceptable yet): what a navigate looks for
+    before it goes, so that the first object in sight that fits a little does not end the look."""
     view: ViewConfig = field(default_factory=ViewConfig)
 
     def __post_init__(self) -> None:
@@ -389,7 +393,8 @@ def _found(  # noqa: PLR0917 - private: one call shape
         return None
     footprints = [obj.polygon for _, obj in candidates]
     acceptance = hypothetical_acceptance(command.goal, world, pose, footprints, pinned=pinned, **grounding)
-    fitting = [(p, o) for (p, o), a in zip(candidates, acceptance, strict=True) if a >= region.level]
+    level = max(region.level, config.region_level) if config.found_fits_absolutely else region.level
+    fitting = [(p, o) for (p, o), a in zip(candidates, acceptance, strict=True) if a >= level]
     if not fitting:
         return None
     probability, obj = max(fitting, key=lambda item: item[0])

@@ -531,7 +531,9 @@ def run_search(
         # Asked after every scan of a leg; the world only changes when its seq does.
         if world.seq not in checked:
             checked.clear()
-            checked[world.seq] = _found(command, world, start, region, config, pinned, **grounding)
+            # A scan may merge the pinned landmark's track into another before the loop picks again.
+            pin = pinned if pinned is None or set(pinned.values()) <= set(world.ids) else None
+            checked[world.seq] = _found(command, world, start, region, config, pin, **grounding)
         return checked[world.seq]
 
     def recompute(world: World) -> None:

@@ -553,6 +553,7 @@ class ServiceError(_Stamped, tag=schemas.SERVICE_ERROR, kw_only=True):
         "unsupported",
         "overloaded",
         "internal",
+        "silent",
     ]
     message: Annotated[str, msgspec.Meta(max_length=10_000)]
     key: str | None

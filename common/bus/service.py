@@ -296,6 +296,13 @@ class Service(Node):
 
         self.listen_liveliness(on_change)
 
+    def hand_on(self, run: Callable[[], None], what: str, received: str) -> None:
+        """Queue work from outside the bus (a ROS callback, another thread) to run on the worker, in order.
+
+        ``what`` and ``received`` (where it came from) name it if the queue is full.
+        """
+        self._enqueue(_Work(run, what), received)
+
     def every(self, period_s: float, action: Callable[[], None]) -> None:
         """Run ``action`` on the worker every ``period_s`` seconds."""
         self._timers.append(_Timer(period_s, action, time.monotonic() + period_s))

@@ -492,7 +492,9 @@ def up(args: argparse.Namespace) -> int:
         start_router=where.start_router,
         restart=policy,
         stop_event=stop,
-        optional=frozenset() if args.record is None else frozenset({"recorder"}),
+        optional=frozenset(
+            name for name, wanted in (("recorder", args.record is not None), ("ros2", args.ros2)) if wanted
+        ),
         listen=where.listen,
         router_args=where.router_args,
         bus_args=where.bus_args,
@@ -547,6 +549,12 @@ def register(commands: Commands) -> None:
         metavar="DIR",
         help="also record every sample of the run into a new MCAP file in DIR: the recorder starts "
         "before the other services and stops after them, so that it sees everything",
+    )
+    parser.add_argument(
+        "--ros2",
+        action="store_true",
+        help="also run the ROS 2 bridge (`tbsnav ros2`, the ros2 extra), last; its ROS arguments go with "
+        "--with ros2=--ros-args --with ros2=-r --with ros2=__ns:=/r1",
     )
     defaults = RestartPolicy()
     parser.add_argument(

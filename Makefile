@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 # pytest exits 5 when it collected no tests; that is a broken suite, never a pass.
 PYTEST_NO_TESTS := 5
 
-.PHONY: install system-tools demo test lint bench recordings screenshot clean
+.PHONY: install install-ros2 system-tools demo test lint bench recordings screenshot clean
 
 $(VENV)/.installed-test: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -13,7 +13,13 @@ $(VENV)/.installed-test: pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
+# The ROS 2 bridge's wheels (the ros2 extra, ~260 MB): the tests and benchmarks need them, the demo does not.
+$(VENV)/.installed-ros2: $(VENV)/.installed-test
+	$(BIN)/python -m pip install --quiet -e '.[test,ros2]'
+	touch $@
+
 install: $(VENV)/.installed-test
+install-ros2: $(VENV)/.installed-ros2
 
 # What the tests need of the machine, from the distribution when missing: Debian's Chromium, which the
 # console's browser test drives through Playwright (whose own browser download cannot work here);
@@ -30,12 +36,12 @@ lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: lint system-tools
+test: lint system-tools install-ros2
 	@$(BIN)/python -m pytest; rc=$$?; \
 	if [ $$rc -eq $(PYTEST_NO_TESTS) ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	exit $$rc
 
-bench: install system-tools
+bench: install system-tools install-ros2
 	$(BIN)/python -m bench
 
 # The committed recordings of recordings/: real runs of the system, remade (see recordings/README.md).

@@ -260,20 +260,28 @@ class RunningSystem:
         return code, "".join(printed)
 
 
-def start_system(tmp_path: Path, *flags: str, record: bool = False, join: str | None = None) -> RunningSystem:
+def start_system(
+    tmp_path: Path,
+    *flags: str,
+    record: bool = False,
+    join: str | None = None,
+    env: dict[str, str] | None = None,
+    robot: str | None = None,
+) -> RunningSystem:
     """Run ``tbsnav up FLAGS`` on a free port with a robot id of its own; return once it says ready.
 
     With ``record``, the run is recorded (``--record``) into ``tmp_path/recording``. With ``join``, it
-    starts no router and its services join the router at that endpoint instead (``-e``).
+    starts no router and its services join the router at that endpoint instead (``-e``). ``env`` adds to
+    the processes' environment (a ROS domain); ``robot`` is the robot id (default: a fresh one).
     """
     endpoint = join or f"tcp/127.0.0.1:{free_port()}"
-    robot = f"e2e{uuid.uuid4().hex[:8]}"
+    robot = robot or f"e2e{uuid.uuid4().hex[:8]}"
     log_dir = tmp_path / "logs"
     recording_dir = tmp_path / "recording" if record else None
     if recording_dir is not None:
         flags = ("--record", str(recording_dir), *flags)
     command = ["up", "-e" if join else "-l", endpoint, "--robot", robot, "--log-dir", str(log_dir), *flags]
-    process, lines, reader = spawn_tbsnav(command)
+    process, lines, reader = spawn_tbsnav(command, env=env)
     pids: dict[str, int] = {}
     startup: list[str] = []
     while True:

@@ -1,0 +1,169 @@
+"""The ROS 2 bridge end to end: ``tbsnav up --ros2`` and a ROS 2 robot in a process of its own (rclpy).
+
+The robot publishes ``/odom`` and ``/scan`` (the project's simulated LADAR in the default scene) and talks
+on ``/tbsnav/command``; the bridge answers on ``/tbsnav/reply``, ``/goal_pose``, ``/tbsnav/path`` and
+``/tbsnav/world``. Each test module runs in a DDS domain of its own, discovery kept on this machine.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import signal
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+import zenoh
+from ros2_support import RosRobot, ros_domain
+from support import Inbox, RunningSystem, client_config, run_tbsnav, start_system, wait_until
+
+from common import messages
+from common.keys import Keys
+from common.scene import default_scene_path
+
+pytest.importorskip("rclpy", reason="the ROS 2 bridge's tests need the ros2 extra (make test installs it)")
+
+PAPERS_COMMAND = "Navigate covertly around the building to the car left of the fire hydrant"
+ODOMETRY = (10.0, 0.5, 1.5708)
+"""Where the ROS robot says it is: half a metre up the road from the scene's own pose."""
+
+
+@pytest.fixture(scope="module")
+def domain() -> dict[str, str]:
+    return ros_domain()
+
+
+@pytest.fixture(scope="module")
+def ros_system(tmp_path_factory, domain) -> Iterator[RunningSystem]:
+    """``tbsnav up --ros2``: the whole system and the bridge, in this module's ROS domain."""
+    running = start_system(tmp_path_factory.mktemp("ros2"), "--ros2", env=domain)
+    yield running
+    code, out = running.stop()
+    assert code == 0, out
+    assert re.search(r"ros2\s+stopped \(0\)", out), out
+
+
+@pytest.fixture
+def robot(ros_system, domain) -> Iterator[RosRobot]:
+    """The ROS robot, at :data:`ODOMETRY`, once perception has taken its pose (first another one: perception
+    may still be at the pose an earlier test's robot gave, and this robot's odometry must be seen to flow)."""
+    started = RosRobot(domain)
+    x, y, yaw = ODOMETRY
+    with zenoh.open(client_config(ros_system.endpoint)) as session:
+        client = ros_system.client(session)
+        for pose in ((x, y - 0.25, yaw), ODOMETRY):
+            started.order(odom=list(pose))
+            wait_until(lambda: abs(client.pose().y - pose[1]) < 1e-9, 30, f"perception at {pose}")  # noqa: B023
+    yield started
+    started.stop()
+
+
+@pytest.fixture
+def errors(ros_system) -> Iterator[Inbox[messages.ServiceError]]:
+    """The bridge's ServiceErrors on the bus."""
+    with zenoh.open(client_config(ros_system.endpoint)) as session:
+        yield Inbox(session, Keys(ros_system.robot).error("ros2"), messages.ServiceError)
+
+
+def offline_plan(tmp_path, text: str) -> dict:
+    """``tbsnav plan --json`` on the default scene with the robot where the odometry says."""
+    scene = json.loads(default_scene_path().read_text())
+    scene["robot"] = dict(zip(("x", "y", "yaw"), ODOMETRY, strict=True))
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(scene))
+    result = run_tbsnav(["plan", "--scene", str(path), "--json", text])
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def test_the_papers_command_from_ros_gets_the_offline_plans_goal_and_a_path_from_the_odometry(
+    robot, tmp_path
+):
+    robot.order(send=PAPERS_COMMAND)
+    reply = robot.reply()
+    assert reply["status"] == "ok", reply
+    assert reply["source"] == "gateway" and reply["goal"]["id"] == "17"
+    goal = robot.next(lambda line: "goal" in line)
+    path = robot.next(lambda line: "path" in line)
+    offline = offline_plan(tmp_path, PAPERS_COMMAND)
+    assert offline["goal"]["id"] == reply["goal"]["id"]
+    end = offline["path"]["waypoints"][-1]
+    assert goal["frame"] == "map" and goal["goal"][:2] == pytest.approx(end, abs=1e-6)
+    before = offline["path"]["waypoints"][-2]
+    assert goal["goal"][2] == pytest.approx(math.atan2(end[1] - before[1], end[0] - before[0]), abs=1e-6)
+    assert path["frame"] == "map"
+    assert path["path"][0] == pytest.approx(ODOMETRY[:2], abs=1e-6)
+    assert np.allclose(path["path"], offline["path"]["waypoints"], atol=1e-6)
+    # The world's marks: every object with its labels, then the answer's goal and landmark.
+    world = robot.next(lambda line: "world" in line and any(m[0] == "goal" for m in line["world"]))
+    texts = [text for ns, _, text in world["world"] if ns == "labels"]
+    assert any(text.startswith('17 {"Car":') for text in texts), texts
+    assert any(ns == "landmark" and text.startswith("landmark 5 ") for ns, _, text in world["world"])
+
+
+def test_a_clarify_round_trip_over_ros(robot):
+    robot.order(send="Navigate to the car")
+    question = robot.reply()
+    assert question["status"] == "clarify" and len(question["candidates"]) == 3
+    robot.order(send="the first one")
+    answer = robot.reply()
+    assert answer["status"] == "ok" and answer["goal"]["id"] == question["candidates"][0]["id"]
+    goal = robot.next(lambda line: "goal" in line)
+    assert goal["goal"][:2] == pytest.approx(answer["path"]["waypoints"][-1], abs=1e-9)
+
+
+def test_bad_input_from_ros_is_refused_and_the_next_good_message_works(robot, errors):
+    robot.order(bad_odom=[math.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    assert "pose.pose.position.x: expected a finite number" in errors.next(lambda e: "odometry" in e.message).message
+    robot.order(bad_odom=[1e12, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    assert "beyond" in errors.next(lambda e: "odometry" in e.message).message
+    robot.order(bad_odom=[10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0])
+    assert "not a unit quaternion" in errors.next(lambda e: "odometry" in e.message).message
+    robot.order(bad_scan=True)
+    refused = errors.next(lambda e: "scan" in e.message)
+    assert "1430 beams, but angle_min..angle_max by angle_increment gives 1440" in refused.message
+    robot.order(send="   ")
+    empty = robot.reply()
+    assert empty["status"] == "error" and "empty command" in empty["message"] and empty["source"] == "ros2"
+    robot.order(send="x" * 1_000_000)
+    huge = robot.reply()
+    assert huge["status"] == "error" and "1,000,000 characters" in huge["message"]
+    assert errors.next(lambda e: "command refused" in e.message).reason == "malformed"
+    robot.order(send="navigate to the building right of the traffic cone")
+    assert robot.reply()["status"] == "ok"
+    assert robot.next(lambda line: "goal" in line)["goal"][:2]
+
+
+def test_a_silent_ros_robot_is_reported_on_the_bus_naming_the_topic(robot, errors):
+    robot.order(odom=None)
+    silent = errors.next(lambda e: e.reason == "silent", timeout=20)
+    assert "no odometry on /odom" in silent.message and silent.key == "/odom"
+    robot.order(odom=list(ODOMETRY))
+    robot.order(send="navigate to the building right of the traffic cone")
+    assert robot.reply()["status"] == "ok"
+
+
+def test_a_killed_bridge_is_restarted_by_up_and_answers_again(ros_system, robot):
+    old = ros_system.pids["ros2"]
+    os.kill(old, signal.SIGKILL)
+    restarted = wait_until(
+        lambda: (ros_system.log_dir / "ros2.log").read_text().count("alive as") >= 2, 60, "the bridge again"
+    )
+    assert restarted
+    # A stream of commands: those sent before the new bridge's subscription matched are lost (the topic is
+    # volatile, as a chat line typed while nobody listens); one after it is answered, and so is the next.
+    text = "navigate to the building right of the traffic cone"
+
+    def answered() -> bool:
+        robot.order(send=text)
+        try:
+            return robot.reply(timeout=3)["status"] == "ok"
+        except AssertionError:
+            return False
+
+    assert wait_until(answered, 60, "a command answered by the restarted bridge")
+    robot.order(send=text)
+    assert robot.reply()["status"] == "ok"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -96,10 +97,8 @@ class RosRobot:
     def stop(self) -> str:
         """Ask it to quit, wait for it (kill it after 10 s); returns its stderr."""
         if self.process.poll() is None:
-            try:
+            with contextlib.suppress(OSError):  # it ended already: nothing to ask
                 self.order(quit=True)
-            except (BrokenPipeError, OSError):
-                pass
         try:
             self.process.wait(timeout=10)
         except subprocess.TimeoutExpired:

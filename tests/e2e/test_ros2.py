@@ -117,7 +117,8 @@ def test_a_clarify_round_trip_over_ros(robot):
 
 def test_bad_input_from_ros_is_refused_and_the_next_good_message_works(robot, errors):
     robot.order(bad_odom=[math.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
-    assert "pose.pose.position.x: expected a finite number" in errors.next(lambda e: "odometry" in e.message).message
+    refused = errors.next(lambda e: "odometry" in e.message)
+    assert "pose.pose.position.x: expected a finite number" in refused.message
     robot.order(bad_odom=[1e12, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
     assert "beyond" in errors.next(lambda e: "odometry" in e.message).message
     robot.order(bad_odom=[10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0])

@@ -140,7 +140,8 @@ def test_every_schema_has_a_producer_and_a_consumer():
 
 def test_services_have_modules_in_start_order():
     system = load_system()
-    # The recorder first (so that it sees everything) and optional: `tbsnav up --record` only.
+    # The recorder first (so that it sees everything) and optional: `tbsnav up --record` only; the ROS 2
+    # bridge last (it needs the gateway) and optional: `tbsnav up --ros2` only.
     assert [s.name for s in system.services] == [
         "recorder",
         "perception",
@@ -148,6 +149,7 @@ def test_services_have_modules_in_start_order():
         "grounding",
         "executive",
         "gateway",
+        "ros2",
     ]
     assert [s.name for s in system.required] == [
         "perception",

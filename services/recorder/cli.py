@@ -195,14 +195,22 @@ def run_repair(args: argparse.Namespace) -> int:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    """Write the Foxglove copy and say what went into it."""
-    from services.recorder.export import export_foxglove
-
+    """Write the Foxglove copy (or, with ``--ros2``, the ROS 2 copy) and say what went into it."""
     keys = _keys(args.keys)
     with _plain_errors(args.file):
         if Path(args.out).exists() and not args.force:
             raise FileExistsError(None, None, args.out)
-        report = export_foxglove(args.file, args.out, keys=keys, overwrite=args.force)
+        if args.ros2:
+            from services.recorder.export_ros2 import DefinitionMissing, export_ros2
+
+            try:
+                report = export_ros2(args.file, args.out, keys=keys, overwrite=args.force, frame=args.frame)
+            except DefinitionMissing as error:
+                raise UserError(str(error)) from None
+        else:
+            from services.recorder.export import export_foxglove
+
+            report = export_foxglove(args.file, args.out, keys=keys, overwrite=args.force)
     written = ", ".join(f"{topic} {count:,}" for topic, count in sorted(report.written.items())) or "nothing"
     skipped = ", ".join(f"{why} {count:,}" for why, count in sorted(report.skipped.items())) or "nothing"
     print(f"tbsnav recording export: read {report.samples:,} samples into {args.out}")
@@ -280,4 +288,13 @@ def register(commands: Commands) -> None:
     exported.add_argument("out", metavar="OUT", help="the Foxglove MCAP file to write")
     _add_keys(exported, "export")
     exported.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    exported.add_argument(
+        "--ros2",
+        action="store_true",
+        help="write ROS 2 messages instead (ros2msg schemas: Odometry, Path, PoseStamped, MarkerArray under "
+        "each robot's namespace), for ros2 bag and Foxglove's ROS views; needs the ros2 extra",
+    )
+    exported.add_argument(
+        "--frame", default="map", help="with --ros2: the map frame id of the messages (default map)"
+    )
     exported.set_defaults(run=run_export)

@@ -23,9 +23,7 @@ __all__ = [
     "InputError",
     "ScanGeometry",
     "check_command",
-    "goal_pose",
     "odometry_pose",
-    "quaternion_of_yaw",
     "scan_points",
     "yaw_of_quaternion",
 ]
@@ -61,11 +59,6 @@ def _finite(field: str, value: float) -> float:
 def yaw_of_quaternion(x: float, y: float, z: float, w: float) -> float:
     """The heading (rotation about +z, radians from +x) of a unit quaternion."""
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def quaternion_of_yaw(yaw: float) -> tuple[float, float, float, float]:
-    """The unit quaternion ``(x, y, z, w)`` of a heading about +z."""
-    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
 
 
 def odometry_pose(
@@ -157,18 +150,3 @@ def check_command(text: str) -> str:
     if not stripped:
         raise InputError("data", "empty command: send the TBS text, e.g. 'navigate to the car'")
     return stripped
-
-
-def goal_pose(waypoints: Sequence[Sequence[float]]) -> Pose | None:
-    """Where a planned path ends, facing along its last segment (``None`` for no path).
-
-    A path of one point (the robot is already there) keeps heading +x.
-    """
-    points = [(float(x), float(y)) for x, y in waypoints]
-    if not points:
-        return None
-    x, y = points[-1]
-    for px, py in reversed(points[:-1]):
-        if (px, py) != (x, y):
-            return Pose(x, y, math.atan2(y - py, x - px))
-    return Pose(x, y, 0.0)

@@ -30,10 +30,10 @@ import zenoh
 from common import codec, messages
 from common.bus import Service, service_main
 from common.keys import Keys
+from common.ros2 import DEFAULT_FRAME, goal_pose_message, path_message, world_markers
 from common.scene import Pose
 from common.world import LatestWorld, WorldError, pose_to_message
 from services.ros2.convert import InputError, ScanGeometry, check_command, odometry_pose, scan_points
-from services.ros2.shapes import DEFAULT_FRAME, goal_pose_message, path_message, world_markers
 
 __all__ = ["DEFAULT_SILENCE_S", "Ros2Bridge", "main", "ros_environment"]
 
@@ -86,7 +86,7 @@ def _ros_class(kind: str) -> Any:
 
 
 def fill(message_type: Any, data: dict[str, Any]) -> Any:
-    """An rclpy message of ``message_type`` from a dict of :mod:`services.ros2.shapes`."""
+    """An rclpy message of ``message_type`` from a dict of :mod:`common.ros2`."""
     message = message_type()
     kinds = message_type.get_fields_and_field_types()
     for name, value in data.items():

@@ -1,7 +1,7 @@
 """ROS 2 messages as plain dicts (field names as in their ``.msg`` files): path, goal, the world's marks.
 
-One description serves both outputs: the live bridge fills rclpy messages from these dicts, and
-``tbsnav recording export --ros2`` hands the same dicts to the MCAP ROS 2 writer, so RViz, Foxglove
+One description serves both outputs: the live bridge (``tbsnav ros2``) fills rclpy messages from these
+dicts, and ``tbsnav recording export --ros2`` hands the same dicts to the MCAP ROS 2 writer, so RViz, Foxglove
 and ``ros2 bag`` see the same marks live and recorded.
 """
 
@@ -19,17 +19,18 @@ from common.colours import GOAL_EDGE, HIGHLIGHT_EDGE, PATH_COLOUR, heat, label_c
 from common.geometry import to_shapely
 from common.scene import Pose
 from common.world import World
-from services.ros2.convert import goal_pose, quaternion_of_yaw
 
 __all__ = [
     "DEFAULT_FRAME",
     "MARKER_NAMESPACES",
     "Marker",
+    "goal_pose",
     "goal_pose_message",
     "header",
     "odometry_message",
     "path_message",
     "pose_stamped",
+    "quaternion_of_yaw",
     "stamp",
     "world_markers",
 ]
@@ -48,6 +49,26 @@ MARKER_NAMESPACES = ("objects", "labels", "goal", "landmark", "path")
 
 SHOWN_PROBABILITY = 0.01
 """Goal candidates below this probability get no mark."""
+
+
+def quaternion_of_yaw(yaw: float) -> tuple[float, float, float, float]:
+    """The unit quaternion ``(x, y, z, w)`` of a heading about +z."""
+    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+def goal_pose(waypoints: Sequence[Sequence[float]]) -> Pose | None:
+    """Where a planned path ends, facing along its last segment (``None`` for no path).
+
+    A path of one point (the robot is already there) keeps heading +x.
+    """
+    points = [(float(x), float(y)) for x, y in waypoints]
+    if not points:
+        return None
+    x, y = points[-1]
+    for px, py in reversed(points[:-1]):
+        if (px, py) != (x, y):
+            return Pose(x, y, math.atan2(y - py, x - px))
+    return Pose(x, y, 0.0)
 
 
 def stamp(stamp_ns: int) -> dict[str, int]:

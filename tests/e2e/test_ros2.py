@@ -168,3 +168,33 @@ def test_a_killed_bridge_is_restarted_by_up_and_answers_again(ros_system, robot)
     assert wait_until(answered, 60, "a command answered by the restarted bridge")
     robot.order(send=text)
     assert robot.reply()["status"] == "ok"
+
+
+def test_two_robots_in_two_namespaces_on_one_router_each_get_only_their_own_answers(
+    ros_system, robot, domain, tmp_path
+):
+    # A second robot: its own tbsnav (robot id) joining the same router, its bridge in the namespace /r2.
+    ns = ("--with", "ros2=--ros-args", "--with", "ros2=-r", "--with", "ros2=__ns:=/r2")
+    second = start_system(tmp_path, "--ros2", *ns, join=ros_system.endpoint, env=domain)
+    other = RosRobot(domain, namespace="/r2")
+    try:
+        other.order(odom=[10.0, 0.25, 1.5708])
+        with zenoh.open(client_config(ros_system.endpoint)) as session:
+            client = second.client(session)
+            wait_until(lambda: abs(client.pose().y - 0.25) < 1e-9, 30, "the second robot's pose")
+        mine, theirs = "navigate to the building right of the traffic cone", "navigate covertly to the grass"
+        robot.order(send=mine)
+        other.order(send=theirs)
+        first, second_reply = robot.reply(), other.reply()
+        assert (first["text"], first["status"]) == (mine, "ok")
+        assert (second_reply["text"], second_reply["status"]) == (theirs, "ok")
+        assert other.next(lambda line: "path" in line)["path"][0] == pytest.approx([10.0, 0.25])
+        # Neither heard the other: the next reply each gets is its own next command's.
+        robot.order(send="navigate to the car")
+        assert robot.reply()["text"] == "navigate to the car"
+        other.order(send="navigate to the car")
+        assert other.reply()["text"] == "navigate to the car"
+    finally:
+        other.stop()
+        code, out = second.stop()
+    assert code == 0, out

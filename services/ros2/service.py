@@ -137,6 +137,7 @@ class Ros2Bridge(Service):
         self._silent_reported = False
         self._started_at = time.monotonic()
         self.scans = 0
+        self._scans_logged = 0
         self.scan_points = 0
         self._commands: queue.Queue[str | None] = queue.Queue(maxsize=COMMAND_QUEUE)
         self._command_thread: threading.Thread | None = None
@@ -202,6 +203,7 @@ class Ros2Bridge(Service):
         self.subscribe("world", self.on_world)
         self.every(1.0 / self.pose_rate_hz, self.send_pose)
         self.every(min(0.5, self.silence_s / 2), self.check_silence)
+        self.every(1.0, self.log_scans)
         self._ros = _RosSide(self)
 
     def on_start(self) -> None:
@@ -280,6 +282,12 @@ class Ros2Bridge(Service):
                 key=self._ros.topic("odom"),
             )
 
+    def log_scans(self) -> None:
+        """Say at debug level how many scans were handled so far, once a second while they come."""
+        if self.scans != self._scans_logged:
+            self._scans_logged = self.scans
+            self.log.debug("scans handled: %d", self.scans)
+
     def on_scan(self, geometry: ScanGeometry, ranges: np.ndarray, intensities: int) -> None:
         """Check a scan and turn its returns into map-frame points at the latest pose."""
         try:
@@ -287,11 +295,10 @@ class Ros2Bridge(Service):
         except InputError as error:
             self.report("malformed", f"scan refused: {error}", key=TOPICS["scan"])
             return
+        self.scans += 1
         if self.pose is None:
             return  # no pose yet: the returns cannot be placed
-        points = scan_points(geometry, ranges, self.pose)
-        self.scans += 1
-        self.scan_points += len(points)
+        self.scan_points += len(scan_points(geometry, ranges, self.pose))
 
     # -- commands (on the command thread) --
     def offer_command(self, text: str) -> None:

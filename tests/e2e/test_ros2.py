@@ -80,8 +80,9 @@ def offline_plan(tmp_path, text: str) -> dict:
 
 
 def test_the_papers_command_from_ros_gets_the_offline_plans_goal_and_a_path_from_the_odometry(
-    robot, tmp_path
+    robot, ros_system, tmp_path
 ):
+    robot.order(scan=True)  # the simulated LADAR's 1,440 beams at the odometry, 10 a second, as a real laser
     robot.order(send=PAPERS_COMMAND)
     reply = robot.reply()
     assert reply["status"] == "ok", reply
@@ -102,6 +103,8 @@ def test_the_papers_command_from_ros_gets_the_offline_plans_goal_and_a_path_from
     texts = [text for ns, _, text in world["world"] if ns == "labels"]
     assert any(text.startswith('17 {"Car":') for text in texts), texts
     assert any(ns == "landmark" and text.startswith("landmark 5 ") for ns, _, text in world["world"])
+    robot.order(scan=False)
+    assert "refused" not in ros_system.log("ros2")  # the scans, the odometry and the command all taken
 
 
 def test_a_clarify_round_trip_over_ros(robot):

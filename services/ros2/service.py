@@ -71,7 +71,7 @@ def ros_environment(environ: dict[str, str] | None = None) -> dict[str, str] | N
     environ = dict(os.environ if environ is None else environ)
     lib = str(Path(sys.prefix) / "lib")
     paths = [p for p in environ.get("LD_LIBRARY_PATH", "").split(os.pathsep) if p]
-    if lib in paths or not any(Path(lib).glob("librmw_implementation*")):
+    if lib in paths or not any(Path(lib).glob("librmw*.so")):
         return None
     environ["LD_LIBRARY_PATH"] = os.pathsep.join([lib, *paths])
     return environ

@@ -150,3 +150,15 @@ def test_the_world_marks_clear_first_then_every_object_and_the_answer():
     assert next(m for m in markers if m["ns"] == "path")["points"][-1] == {"x": 4.0, "y": 10.5, "z": 0.05}
     ids = [(m["ns"], m["id"]) for m in markers[1:]]
     assert len(ids) == len(set(ids))  # RViz replaces a marker of the same ns and id: none may collide
+
+
+def test_the_middlewares_folder_goes_first_on_the_library_path_once():
+    import sys
+    from pathlib import Path
+
+    from services.ros2.service import ros_environment
+
+    lib = str(Path(sys.prefix) / "lib")
+    environ = ros_environment({"LD_LIBRARY_PATH": "/opt/other", "HOME": "/root"})
+    assert environ == {"LD_LIBRARY_PATH": f"{lib}:/opt/other", "HOME": "/root"}
+    assert ros_environment(environ) is None  # the re-run process does not run again

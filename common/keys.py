@@ -167,6 +167,11 @@ class Keys:
         return f"{self.prefix}/drive"
 
     @property
+    def scan(self) -> str:
+        """LaserReturns: a real laser's scan, from the ROS 2 bridge to perception."""
+        return f"{self.prefix}/scan"
+
+    @property
     def command(self) -> str:
         """Command: a parsed TBS command with its id, from the gateway."""
         return f"{self.prefix}/command"

@@ -37,6 +37,7 @@ __all__ = [
     "GatewayRequest",
     "Grounding",
     "JointEntry",
+    "LaserReturns",
     "Message",
     "PathCostReply",
     "PathCostRequest",
@@ -287,6 +288,17 @@ class DriveRequest(_Stamped, tag=schemas.DRIVE_REQUEST, kw_only=True):
 
     waypoints: Waypoints
     speed_mps: Annotated[float, msgspec.Meta(gt=0, le=100)]
+
+
+class LaserReturns(_Stamped, tag=schemas.LASER_RETURNS, kw_only=True):
+    """One scan of a real robot's laser: where the robot was, and each return's position in the map frame.
+
+    The ROS 2 bridge makes it of a ``sensor_msgs/LaserScan`` (beams without a return left out); perception
+    run with ``--scans`` clusters and tracks the returns as it does the simulated LADAR's.
+    """
+
+    pose: Pose
+    points: Waypoints
 
 
 class CommandRequest(Message, tag=schemas.COMMAND_REQUEST, kw_only=True):
@@ -642,6 +654,7 @@ RECORDS: dict[str, type[Message]] = {
         WorldModel,
         RobotPose,
         DriveRequest,
+        LaserReturns,
         CommandRequest,
         GatewayRequest,
         Command,

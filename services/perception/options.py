@@ -41,6 +41,13 @@ def perceiver_from_arguments(args: argparse.Namespace) -> Perceiver:
     config = sensor_config_from_arguments(args)
     pose = parse_pose(args.pose) if args.pose else None
     try:
-        return Perceiver(scene, sensed=args.sensed, config=config, seed=args.seed, pose=pose)
+        return Perceiver(
+            scene,
+            sensed=args.sensed,
+            config=config,
+            seed=args.seed,
+            pose=pose,
+            scans=getattr(args, "scans", False),
+        )
     except PoseError as error:
         raise PoseError(f"--pose {args.pose!r}: {error}", error.field) from None

@@ -17,9 +17,9 @@ from services.perception.config import SensorConfig
 from services.perception.lidar import Scan, scan, segments_from_polygons
 from services.perception.motion import Route
 from services.perception.oracle import oracle_world, split_terrain, true_class
-from services.perception.tracking import Observation, Tracker, free_id_prefix
+from services.perception.tracking import Observation, Track, Tracker, free_id_prefix
 
-__all__ = ["COORDINATE_DECIMALS", "Perceiver", "PoseError", "Sensing"]
+__all__ = ["COORDINATE_DECIMALS", "Perceiver", "PoseError", "ScanTracking", "Sensing"]
 
 COORDINATE_DECIMALS = 3
 """Sensed polygons are rounded to millimetres: finer is noise, and it keeps messages small."""
@@ -83,16 +83,43 @@ class Sensing:
         # A world holds at most MAX_OBJECTS: tracks past it (objects in many pieces) wait off the world.
         kept = self.tracker.tracks[: max(0, MAX_OBJECTS - len(terrain))]
         tracks = tuple(
-            SceneObject(
-                track.id, _rounded_polygon(track.polygon), self.classifier.distribution(track.score_sum)
-            )
-            for track in kept
+            SceneObject(track.id, _rounded_polygon(track.polygon), self._labels(track)) for track in kept
         )
         return terrain + tracks
+
+    def _labels(self, track: Track) -> dict[str, float]:
+        return self.classifier.distribution(track.score_sum)
 
     def sources(self) -> dict[str, str]:
         """For evaluation only: the scene object most of each track's returns came from."""
         return {track.id: self.solid[track.source].id for track in self.tracker.tracks}
+
+
+class ScanTracking(Sensing):
+    """A real laser's returns, clustered and tracked as the simulated LADAR's are (the same clustering and
+    tracker): the world lists the scene's terrain, then a track per object seen. A real return carries no
+    class, so every track is unknown until something names it."""
+
+    def __init__(self, scene: Scene, config: SensorConfig) -> None:  # no beams simulated: no scene segments
+        self.config = config
+        self.terrain, self.solid = split_terrain(scene)
+        self.classifier = config.classifier or default_classifier()
+        prefix = free_id_prefix([o.id for o in scene.objects])
+        self.tracker = Tracker(len(self.classifier.labels), 1, config.tracking, prefix)
+
+    def take(self, points: np.ndarray) -> None:
+        """Cluster one scan's returns (map-frame points) and merge them into the tracks."""
+        n = len(points)
+        clusters = cluster_points(points, self.config.clustering)
+        scores = np.zeros((n, len(self.classifier.labels)))
+        self.tracker.update(Observation(points, scores, np.zeros(n, dtype=np.intp), clusters))
+
+    def _labels(self, track: Track) -> dict[str, float]:
+        return {}
+
+    def sources(self) -> dict[str, str]:
+        """No scene object is known to be behind a real return."""
+        return {}
 
 
 class Perceiver:
@@ -113,16 +140,22 @@ class Perceiver:
         config: SensorConfig | None = None,
         seed: int = 0,
         pose: Pose | None = None,
+        scans: bool = False,
     ) -> None:
+        if scans and sensed:
+            raise ValueError("--scans and --sensed: a world from real scans or from simulated ones, not both")
         self.scene = scene
         self._bounds = scene.planning_bounds()
         self.pose = self.check_pose(pose or scene.robot)
         self._sensing = (
             Sensing(scene, config or SensorConfig(), np.random.default_rng(seed)) if sensed else None
         )
+        self._scans = ScanTracking(scene, config or SensorConfig()) if scans else None
         self._route: Route | None = None
         self._travelled = 0.0
-        if self._sensing is None:
+        if self._scans is not None:
+            self.world = World(self._scans.objects(), self._bounds, 0, "sensed")
+        elif self._sensing is None:
             self.world = oracle_world(scene)
         else:
             self._sensing.update(self.pose)
@@ -132,6 +165,26 @@ class Perceiver:
     def sensed(self) -> bool:
         """Whether the world comes from simulated sensing."""
         return self._sensing is not None
+
+    @property
+    def takes_scans(self) -> bool:
+        """Whether the world comes from a real laser's scans (:meth:`take_scan`)."""
+        return self._scans is not None
+
+    def take_scan(self, points: Sequence[Sequence[float]]) -> bool:
+        """Track one real scan's returns (map-frame points; those outside the world's bounds are left out);
+        returns whether the world changed. Only with ``scans``: otherwise the scan is not taken."""
+        if self._scans is None:
+            return False
+        xy = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        x0, y0, x1, y1 = self._bounds
+        inside = (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+        self._scans.take(xy[inside])
+        objects = self._scans.objects()
+        if objects == self.world.objects:
+            return False
+        self.world = World(objects, self._bounds, self.world.seq + 1, "sensed")
+        return True
 
     @property
     def driving(self) -> bool:

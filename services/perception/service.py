@@ -69,6 +69,12 @@ class PerceptionService(Service):
             help=f"republish world and pose this often; 0: only on change (default: {DEFAULT_RATE_HZ:g})",
         )
         parser.add_argument(
+            "--scans",
+            action="store_true",
+            help="the world from a real laser's scans (the ROS 2 bridge's): tracks of what it sees, unknown, "
+            "beside the scene's terrain, instead of the scene's objects",
+        )
+        parser.add_argument(
             "--drive-period",
             type=float,
             default=DEFAULT_DRIVE_PERIOD_S,
@@ -89,6 +95,7 @@ class PerceptionService(Service):
         self.pose_out = self.publisher("pose")
         self.subscribe("pose_set", self.on_pose_set)
         self.subscribe("drive", self.on_drive)
+        self.subscribe("scan", self.on_scan)
         self.answer("world", self.on_world_query)
         self.answer("pose", self.on_pose_query)
         if self.rate_hz > 0:
@@ -125,6 +132,18 @@ class PerceptionService(Service):
             self.report("malformed", f"drive request refused: {error}", key=self.keys.drive)
             return
         self._last_step = time.monotonic()
+
+    def on_scan(self, message: messages.LaserReturns) -> None:
+        """Track a real scan's returns (with ``--scans``); publish the world when it changed."""
+        if not self.perceiver.takes_scans:
+            self.stats["scans ignored"] += 1
+            if self.stats["scans ignored"] == 1:
+                self.log.info(
+                    "laser scans arrive on %s; run perception with --scans to track them", self.keys.scan
+                )
+            return
+        if self.perceiver.take_scan(message.points):
+            self._publish(world=True)
 
     def on_world_query(self, request: None, responder: Responder) -> messages.WorldModel:
         """The latest world."""

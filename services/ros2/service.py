@@ -32,7 +32,7 @@ from common.bus import Service, service_main
 from common.keys import Keys
 from common.ros2 import DEFAULT_FRAME, goal_pose_message, path_message, world_markers
 from common.scene import Pose
-from common.world import LatestWorld, WorldError, pose_to_message
+from common.world import LatestWorld, WorldError, pose_record, pose_to_message
 from services.ros2.convert import InputError, ScanGeometry, check_command, odometry_pose, scan_points
 
 __all__ = ["DEFAULT_SILENCE_S", "Ros2Bridge", "main", "ros_environment"]
@@ -200,6 +200,7 @@ class Ros2Bridge(Service):
     def declare(self) -> None:
         """pose_set out; the world in; the gateway asked; the pose and silence timers; the ROS node."""
         self.pose_out = self.publisher("pose_set")
+        self.scan_out = self.publisher("scan")
         self.subscribe("world", self.on_world)
         self.every(1.0 / self.pose_rate_hz, self.send_pose)
         self.every(min(0.5, self.silence_s / 2), self.check_silence)
@@ -289,7 +290,7 @@ class Ros2Bridge(Service):
             self.log.debug("scans handled: %d", self.scans)
 
     def on_scan(self, geometry: ScanGeometry, ranges: np.ndarray, intensities: int) -> None:
-        """Check a scan and turn its returns into map-frame points at the latest pose."""
+        """Check a scan, make its returns map-frame points at the latest pose, hand them to perception."""
         try:
             geometry.check(len(ranges), intensities)
         except InputError as error:
@@ -298,7 +299,13 @@ class Ros2Bridge(Service):
         self.scans += 1
         if self.pose is None:
             return  # no pose yet: the returns cannot be placed
-        self.scan_points += len(scan_points(geometry, ranges, self.pose))
+        points = np.round(scan_points(geometry, ranges, self.pose), 3)  # millimetres: finer is noise
+        self.scan_points += len(points)
+        self.scan_out.put(
+            messages.LaserReturns(
+                stamp_ns=codec.now_ns(), source=self.name, pose=pose_record(self.pose), points=points.tolist()
+            )
+        )
 
     # -- commands (on the command thread) --
     def offer_command(self, text: str) -> None:

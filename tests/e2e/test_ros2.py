@@ -21,8 +21,9 @@ from ros2_support import RosRobot, ros_domain
 from support import Inbox, RunningSystem, client_config, run_tbsnav, start_system, wait_until
 
 from common import messages
+from common.geometry import to_shapely
 from common.keys import Keys
-from common.scene import default_scene_path
+from common.scene import default_scene, default_scene_path
 
 pytest.importorskip("rclpy", reason="the ROS 2 bridge's tests need the ros2 extra (make test installs it)")
 
@@ -200,4 +201,32 @@ def test_two_robots_in_two_namespaces_on_one_router_each_get_only_their_own_answ
     finally:
         other.stop()
         code, out = second.stop()
+    assert code == 0, out
+
+
+def test_perception_tracks_the_robots_real_scans(domain, tmp_path):
+    # perception --scans: the world is the scene's terrain and a track per object the robot's laser sees.
+    system = start_system(tmp_path, "--ros2", "--with", "perception=--scans", env=domain)
+    scanner = RosRobot(domain)
+    try:
+        with zenoh.open(client_config(system.endpoint)) as session:
+            client = system.client(session)
+            assert not [o for o in client.world().objects if o.id.startswith("t")]  # nothing seen yet
+            scanner.order(odom=list(ODOMETRY))
+            wait_until(lambda: abs(client.pose().y - ODOMETRY[1]) < 1e-9, 30, "perception at the odometry")
+            scanner.order(scan=True)
+
+            def tracks():
+                found = [o for o in client.world().objects if o.id.startswith("t")]
+                return found if len(found) >= 5 else None
+
+            seen = wait_until(tracks, 60, "tracks of the robot's scans")
+        hydrant = next(o for o in default_scene().objects if o.id == "12")
+        centres = [to_shapely(o.points).centroid for o in seen]
+        near = min(math.dist((c.x, c.y), to_shapely(hydrant.points).centroid.coords[0]) for c in centres)
+        assert near < 1.0  # the fire hydrant 3.5 m ahead is one of the tracks
+        assert all(o.labels == {} for o in seen)  # a real return carries no class
+    finally:
+        scanner.stop()
+        code, out = system.stop()
     assert code == 0, out

@@ -1,6 +1,6 @@
 """The ROS 2 bridge: ``/tbsnav/command`` → ``/goal_pose`` latency against the same command through Zenoh in
-the same run, and the ``/scan`` messages per second (1,440 beams) the bridge keeps up with, against a
-bare rclpy subscription of the same scans."""
+the same run, and the ``/scan`` messages per second (1,440 beams) the bridge keeps up with (checked, made
+map points and handed to perception), against a bare rclpy subscription of the same scans."""
 
 from __future__ import annotations
 
@@ -201,7 +201,8 @@ def run() -> str:
                 f"received {seen:,} ({seen / sent:.0%}, peer)"
                 for rate, (sent, seen, handled) in scans.items()
             )
-            + ". Perception does not take the scans yet (docs/ros2.md): this is the bridge alone.",
+            + ". The bridge hands each scan's returns to perception, which leaves them aside here (no "
+            "`--scans`): this is the bridge's own rate, perception's tracking is not timed.",
         ]
     )
     write_section("ros2", "ROS 2 bridge (bench/bench_ros2.py)", body)

@@ -104,7 +104,7 @@ def test_the_issue_s_rules_hold_one_publisher_per_result_and_only_the_operator_a
         KEYS.grounding: "grounding",
         KEYS.plan: "planning",
         KEYS.command: "gateway",
-        KEYS.pose_set: "operator",
+        KEYS.scan: "ros2",
     }
     for service in SYSTEM.services:
         only[KEYS.error(service.name)] = service.name
@@ -112,6 +112,9 @@ def test_the_issue_s_rules_hold_one_publisher_per_result_and_only_the_operator_a
     for key, publisher in only.items():
         allowed = [user for user in users if permitted(acl, user, INGRESS, "put", key)]
         assert allowed == [publisher], (key, allowed)
+    # The operator places the robot, and so does the ROS 2 bridge, whose odometry is the real robot's pose.
+    placers = [user for user in users if permitted(acl, user, INGRESS, "put", KEYS.pose_set)]
+    assert sorted(placers) == ["operator", "ros2"], placers
     # The operator drives the robot, and so does the executive, whose searches drive it from view to view.
     drivers = [user for user in users if permitted(acl, user, INGRESS, "put", KEYS.drive)]
     assert sorted(drivers) == ["executive", "operator"], drivers

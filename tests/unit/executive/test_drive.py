@@ -194,3 +194,41 @@ def test_a_goal_named_by_its_head_noun_is_the_label_the_world_carries():
     assert label_key_in("Cone", world) == label_key_in("TrafficCone", world) == "trafficcone"
     assert label_key_in("hydrant", World((), (-5.0, -5.0, 5.0, 5.0))) == "firehydrant"
     assert label_key_in("Unicorn", world) == "unicorn"
+
+
+class MergingRobot:
+    """A robot whose first scan on the way merges the track of the nearer building into a new one (as
+    tracks of one building seen in pieces do) and shows a person far from both, then stands still."""
+
+    def __init__(self) -> None:
+        near = SceneObject("t1", ((2, 6), (10, 6), (10, 10), (2, 10)), {"Building": 1.0})
+        far = SceneObject("t2", ((20, 6), (28, 6), (28, 10), (20, 10)), {"Building": 1.0})
+        merged = SceneObject("t9", ((2, 6), (10, 6), (10, 10.5), (2, 10.5)), {"Building": 1.0})
+        person = SceneObject("t3", ((30, 20), (30.6, 20), (30.6, 20.6), (30, 20.6)), {"Person": 0.9})
+        bounds = (-2.0, -4.0, 34.0, 24.0)
+        self.worlds = [
+            World((near, far), bounds, 0, "sensed"),
+            World((merged, far, person), bounds, 1, "sensed"),
+        ]
+        self.now = 0
+        self.pose = load_scene(TWO).robot
+
+    def sense(self):
+        from services.executive.search import Sensed
+
+        return Sensed(self.worlds[self.now], self.pose)
+
+    def drive_to(self, waypoints, until=None):
+        self.now = 1
+        if until is not None:
+            until(self.sense())
+        return [self.pose]
+
+
+def test_a_search_goes_on_when_a_scan_merges_the_landmark_it_searches_round(planner):
+    robot = MergingRobot()
+    config = SearchConfig(max_steps=2)
+    command = parse("search for the person near the building")
+    outcome = run_command(command, robot, planner=planner, config=DriveConfig(search=config))
+    assert outcome.ended in ("steps", "covered", "not found") and outcome.goal is None, outcome.message
+    assert "near building t" in outcome.message

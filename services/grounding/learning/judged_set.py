@@ -60,9 +60,23 @@ CASES: list[dict[str, Any]] = []
 
 
 def scene(  # noqa: PLR0917 - one call per scene, read as a table
-    name: str, scale: str, origin: tuple[float, float], yaw_deg: float, description: str, objects, cases
+    name: str,
+    scale: str,
+    origin: tuple[float, float],
+    yaw_deg: float,
+    description: str,
+    objects,
+    cases,
+    *,
+    scenes: dict[str, dict[str, Any]] | None = None,
+    judged: list[dict[str, Any]] | None = None,
 ):
-    """Place a scene authored in the robot frame at ``origin`` facing ``yaw_deg`` and keep its cases."""
+    """Place a scene authored in the robot frame at ``origin`` facing ``yaw_deg`` and keep its cases.
+
+    Into ``scenes`` and ``judged`` when given (the frozen test set's), else this module's set.
+    """
+    scenes = SCENES if scenes is None else scenes
+    judged = CASES if judged is None else judged
     yaw = math.radians(yaw_deg)
     c, s = math.cos(yaw), math.sin(yaw)
 
@@ -84,7 +98,7 @@ def scene(  # noqa: PLR0917 - one call per scene, read as a table
         round(max(xs) + margin, 3),
         round(max(ys) + margin, 3),
     ]
-    SCENES[name] = {
+    scenes[name] = {
         "scale": scale,
         "scene": {
             "format": "tbsnav.scene/1",
@@ -98,7 +112,7 @@ def scene(  # noqa: PLR0917 - one call per scene, read as a table
     for number, case in enumerate(cases, start=1):
         text, best, acceptable, why, *rest = case
         assert set(best) <= set(acceptable), (name, text)
-        CASES.append(
+        judged.append(
             {
                 "id": f"{name}-{number:02d}",
                 "scene": name,

@@ -25,10 +25,25 @@ from services.planning.planner import Planner
 if TYPE_CHECKING:
     from common.commands import Commands
 
-__all__ = ["JUDGED_SET", "CaseOutcome", "JudgedCase", "evaluate_cases", "load_judged_set", "register"]
+__all__ = [
+    "JUDGED_SET",
+    "TEST_SET",
+    "CaseOutcome",
+    "JudgedCase",
+    "evaluate_cases",
+    "load_judged_set",
+    "register",
+]
 
 JUDGED_SET = Path(__file__).parents[1] / "grounding" / "learning" / "data" / "judged.json"
-"""The shipped hand-judged held-out set (written by ``services/grounding/learning/judged_set.py``)."""
+"""The development set: hand-judged, but iterated on (``services/grounding/learning/judged_set.py``)."""
+
+TEST_SET = JUDGED_SET.with_name("judged_test.json")
+"""The frozen test set: judged by written rules before any model ran on it, never tuned on
+(written by ``services/grounding/learning/judged_test_set.py``)."""
+
+PAPER_MODEL = {"feature_set": "paper", "composition": "paper"}
+"""The paper's own model as the flags name it: metre features, Eq. 3 leaves and Algorithm 2's nodes."""
 
 JUDGED_FORMAT = "tbsnav.judged-set/1"
 
@@ -64,10 +79,13 @@ class JudgedCase:
 
     @property
     def category(self) -> str:
-        """The row it is counted in: its relation, ``composite`` (and/or/not), or ``unknown name``."""
+        """Its row: its relation, ``composite`` (and/or/not), ``unknown name`` or ``refused``."""
         if self.confirm:
             return "unknown name"
-        return _category(parse(self.text).goal.constraints)
+        try:
+            return _category(parse(self.text).goal.constraints)
+        except UserError:
+            return "refused"
 
 
 def _category(node: Constraint | None) -> str:
@@ -132,11 +150,10 @@ def load_judged_set(path: str | Path = JUDGED_SET, scale: float = 1.0) -> list[J
             scale_name, scene = scenes[item["scene"]]
             ids = {obj.id for obj in scene.objects}
             best, acceptable = frozenset(item["best"]), frozenset(item["acceptable"])
-            parse(item["text"])
+            if not isinstance(item["text"], str):
+                raise TypeError("'text'")
         except (KeyError, TypeError) as error:
             raise _fail(where, f"missing or malformed field {error}") from None
-        except UserError as error:
-            raise _fail(f"{where}.text", str(error)) from None
         if not best or not best <= acceptable <= ids:
             raise _fail(where, "best must be a non-empty subset of acceptable, and both object ids")
         cases.append(
@@ -174,14 +191,22 @@ def _asks(result: GroundingResult) -> bool:
 def evaluate_cases(
     cases: Sequence[JudgedCase], settings: GroundingSettings, weights: RelationWeights
 ) -> list[CaseOutcome]:
-    """Ground every case (the path-cost factor from a planner sized to its scene when it is on)."""
+    """Ground every case (the path-cost factor from a planner sized to its scene when it is on).
+
+    A command the language refuses is a miss, its error kept: a frozen set is not edited to fit the parser.
+    """
     outcomes = []
     for case in cases:
         world = world_from_scene(case.scene)
         costs = planner_path_costs(scene_planner(case.scene)) if settings.path_cost else None
         try:
+            command = parse(case.text)
+        except UserError as error:
+            outcomes.append(CaseOutcome(case, None, 0.0, False, f"refused: {error}"))
+            continue
+        try:
             result = ground(
-                parse(case.text),
+                command,
                 world,
                 case.scene.robot,
                 path_costs=costs,
@@ -208,7 +233,18 @@ def report(outcomes: Sequence[CaseOutcome], heading: str) -> list[str]:
     """The table: accuracy per relation and per scale, the misses, and the paper's figures."""
     lines = [heading, f"{'':<14} {'n':>3}  {'best goal':>10}  {'acceptable':>10}"]
     categories = dict.fromkeys(
-        ["left", "right", "front", "behind", "near", "away", "composite", "unknown name"]
+        [
+            "left",
+            "right",
+            "front",
+            "behind",
+            "near",
+            "away",
+            "between",
+            "composite",
+            "unknown name",
+            "refused",
+        ]
     )
     for category in categories:
         lines.append(_row(category, [o for o in outcomes if o.case.category == category]))
@@ -251,23 +287,61 @@ def _outcome_fields(outcome: CaseOutcome) -> dict[str, Any]:
     }
 
 
+def _summary(outcomes: Sequence[CaseOutcome]) -> str:
+    n = len(outcomes)
+    best = sum(o.best for o in outcomes)
+    ok = sum(o.acceptable for o in outcomes)
+    share = 100 / max(n, 1)
+    return f"best {best} of {n} ({share * best:.0f} %), acceptable {ok} of {n} ({share * ok:.0f} %)"
+
+
+def _paper_model(args: argparse.Namespace) -> argparse.Namespace:
+    return argparse.Namespace(**{**vars(args), **PAPER_MODEL})
+
+
 def _run(args: argparse.Namespace) -> int:
     if not args.scale > 0:
         raise UserError(f"--scale: expected a positive factor, got {args.scale}")
-    cases = load_judged_set(args.set, args.scale)
-    settings = settings_from_arguments(args)
-    weights = resolve_weights(args.profile, args.feature_set)
-    outcomes = evaluate_cases(cases, settings, weights)
+    sets = [("set", Path(args.set))] if args.set else [("development", JUDGED_SET), ("test", TEST_SET)]
+    models = [("model", args), ("paper model", _paper_model(args))]
+    runs = {}
+    for set_name, path in sets:
+        cases = load_judged_set(path, args.scale)
+        for model_name, model_args in models:
+            settings = settings_from_arguments(model_args)
+            weights = resolve_weights(model_args.profile, model_args.feature_set)
+            runs[set_name, model_name] = (
+                path,
+                cases,
+                settings,
+                weights,
+                evaluate_cases(cases, settings, weights),
+            )
     if args.json:
-        print(json.dumps({"cases": [_outcome_fields(o) for o in outcomes]}))
+        document: dict[str, Any] = {}
+        for (set_name, model_name), (*_, outcomes) in runs.items():
+            key = "cases" if model_name == "model" else "paper_model_cases"
+            document.setdefault(set_name, {})[key] = [_outcome_fields(o) for o in outcomes]
+        if args.set:
+            document = document["set"]
+        print(json.dumps(document))
         return 0
-    factor = f"on (α {settings.alpha:g})" if settings.path_cost else "off"
-    scenes = len({c.scene_name for c in cases})
-    heading = (
-        f"{len(cases)} judged commands over {scenes} scenes ({Path(args.set).name}, scenes ×{args.scale:g}); "
-        f"composition {settings.composition}, features {weights.feature_set}, path-cost factor {factor}"
-    )
-    print("\n".join(report(outcomes, heading)))
+    lines = []
+    for (set_name, model_name), (path, cases, settings, weights, outcomes) in runs.items():
+        if model_name != "model":
+            continue
+        factor = f"on (α {settings.alpha:g})" if settings.path_cost else "off"
+        scenes = len({c.scene_name for c in cases})
+        heading = (
+            f"{set_name}: {len(cases)} judged commands over {scenes} scenes "
+            f"({path.name}, scenes ×{args.scale:g}); "
+            f"composition {settings.composition}, features {weights.feature_set}, path-cost factor {factor}"
+        )
+        lines += [*report(outcomes, heading), ""]
+    lines.append("summary (the paper's own model: --feature-set paper --composition paper):")
+    for (set_name, model_name), (*_, outcomes) in runs.items():
+        lines.append(f"  {set_name:<12} {model_name:<12} {_summary(outcomes)}")
+    print("\n".join(lines))
     return 0
 
 
@@ -275,11 +349,14 @@ def register(commands: Commands) -> None:
     """Add ``tbsnav evaluate``."""
     parser = commands.add(
         "evaluate",
-        description="Ground the hand-judged held-out commands and print how often the answer is the best "
-        "one and an acceptable one, per relation and per scale, beside the paper's figures.",
+        description="Ground the hand-judged commands (the development set and the frozen test set, apart) "
+        "and print how often the answer is the best one and an acceptable one, per relation and per scale, "
+        "beside the paper's own model and the paper's figures.",
     )
     parser.add_argument(
-        "--set", metavar="FILE", default=str(JUDGED_SET), help="judged set (default: shipped)"
+        "--set",
+        metavar="FILE",
+        help="one judged set (default: the shipped development set and the frozen test set, each reported)",
     )
     parser.add_argument(
         "--scale", type=float, default=1.0, help="multiply every scene by this factor first (default 1)"

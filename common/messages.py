@@ -724,7 +724,8 @@ def _tbs_definitions() -> dict[str, Any]:
             "additionalProperties": False,
         },
         "TbsConstraint": {
-            "description": "A TBS constraint tree (C3): a leaf {relation, label} or a node {op, args}.",
+            "description": "A TBS constraint tree (C3): a leaf {relation, label}, a node {op, args}, "
+            "or a between leaf {relation: between, label, other} (its two references).",
             "anyOf": [
                 {
                     "type": "object",
@@ -747,6 +748,16 @@ def _tbs_definitions() -> dict[str, Any]:
                         },
                     },
                     "required": ["op", "args"],
+                    "additionalProperties": False,
+                },
+                {
+                    "type": "object",
+                    "properties": {
+                        "relation": {"const": ast.BETWEEN},
+                        "label": {"type": "string", "minLength": 1},
+                        "other": {"type": "string", "minLength": 1},
+                    },
+                    "required": ["relation", "label", "other"],
                     "additionalProperties": False,
                 },
             ],

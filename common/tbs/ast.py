@@ -11,6 +11,8 @@ from common.tbs.synonyms import name_text
 
 __all__ = [
     "ACTIONS",
+    "BETWEEN",
+    "CONSTRAINT_RELATIONS",
     "GOAL_RELATIONS",
     "MAX_CONSTRAINT_DEPTH",
     "RELATIONS",
@@ -32,11 +34,12 @@ __all__ = [
     "constraint_to_text",
     "leaves",
     "to_text",
+    "without_repeats",
 ]
 
 Action: TypeAlias = Literal["navigate", "search", "observe"]
 SimpleMode: TypeAlias = Literal["quickly", "covertly"]
-Relation: TypeAlias = Literal["left", "right", "behind", "front", "around", "near", "away"]
+Relation: TypeAlias = Literal["left", "right", "behind", "front", "around", "near", "away", "between"]
 
 ACTIONS: tuple[str, ...] = ("navigate", "search", "observe")
 """The actions of Fig. 2."""
@@ -46,6 +49,12 @@ SIMPLE_MODES: tuple[str, ...] = ("quickly", "covertly")
 
 RELATIONS: tuple[str, ...] = ("left", "right", "behind", "front", "around", "near", "away")
 """The spatial relations of Fig. 2, in its order."""
+
+BETWEEN = "between"
+"""The relation with two references ("between the building and the wall"); a constraint only."""
+
+CONSTRAINT_RELATIONS: tuple[str, ...] = (*RELATIONS, BETWEEN)
+"""The relations a constraint leaf may have: Fig. 2's and ``between``."""
 
 GOAL_RELATIONS: tuple[str, ...] = ("to", *RELATIONS)
 """How a goal is introduced: ``to`` the object, or a spatial relation to it (Fig. 2's <goal>)."""
@@ -65,10 +74,24 @@ class AstError(ValueError):
 
 @dataclass(frozen=True)
 class Leaf:
-    """An atomic spatial constraint: ``relation`` of the object named ``label``."""
+    """An atomic spatial constraint: ``relation`` of the object named ``label``.
+
+    ``between`` has a second reference, ``other`` (the same label for "between
+    the two buildings"); every other relation has ``other`` None.
+    """
 
     relation: Relation
     label: str
+    other: str | None = None
+
+    def __post_init__(self) -> None:
+        if (self.relation == BETWEEN) != (self.other is not None):
+            raise ValueError("a 'between' leaf has two references, every other leaf one")
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The reference labels: one, or two for ``between``."""
+        return (self.label,) if self.other is None else (self.label, self.other)
 
 
 @dataclass(frozen=True)
@@ -145,14 +168,49 @@ def leaves(constraint: Constraint | None) -> Iterator[Leaf]:
         yield from leaves(constraint.right)
 
 
+def _operands(node: Constraint, kind: type) -> Iterator[Constraint]:
+    """The operands of a chain of one operator (``a and b and c``), left to right."""
+    if isinstance(node, kind):
+        yield from _operands(node.left, kind)  # type: ignore[union-attr]
+        yield from _operands(node.right, kind)  # type: ignore[union-attr]
+    else:
+        yield node
+
+
+def without_repeats(constraint: Constraint | None) -> Constraint | None:
+    """The same constraint with every operand said again under one and/or chain said once.
+
+    "near A and left of B and near A" means "near A and left of B": and and
+    or are idempotent for a person, while a product of probabilities is not
+    (each repetition would square the factor until the goal's own label no
+    longer counted). Operands keep their first place; the chain stays left-associative.
+    """
+    if constraint is None or isinstance(constraint, Leaf):
+        return constraint
+    if isinstance(constraint, Not):
+        return Not(without_repeats(constraint.arg))  # type: ignore[arg-type]
+    kind = type(constraint)
+    kept = list(dict.fromkeys(without_repeats(c) for c in _operands(constraint, kind)))
+    result = kept[0]
+    for operand in kept[1:]:
+        result = kind(result, operand)  # type: ignore[assignment, arg-type]
+    return result  # type: ignore[return-value]
+
+
 # --- JSON form (DESIGN.md C3) -------------------------------------------------------------
 
 
 def constraint_to_json(constraint: Constraint | None) -> dict[str, Any] | None:
-    """Return the C3 JSON form: leaves ``{"relation", "label"}``, nodes ``{"op", "args"}``."""
+    """Return the C3 JSON form: leaves ``{"relation", "label"}``, nodes ``{"op", "args"}``.
+
+    A ``between`` leaf has its second reference too: ``{"relation": "between", "label", "other"}``
+    (an addition: every other leaf is exactly as before).
+    """
     if constraint is None:
         return None
     if isinstance(constraint, Leaf):
+        if constraint.other is not None:
+            return {"relation": constraint.relation, "label": constraint.label, "other": constraint.other}
         return {"relation": constraint.relation, "label": constraint.label}
     if isinstance(constraint, Not):
         return {"op": "not", "args": [constraint_to_json(constraint.arg)]}
@@ -236,9 +294,11 @@ def constraint_from_json(data: Any, path: str = "constraints", depth: int = 0) -
         if op == "not":
             return Not(parts[0])
         return And(parts[0], parts[1]) if op == "and" else Or(parts[0], parts[1])
-    fields = _fields(data, ("relation", "label"), path)
-    relation = _choice(fields["relation"], RELATIONS, f"{path}.relation")
-    return Leaf(relation, _label(fields["label"], f"{path}.label"))  # type: ignore[arg-type]
+    between = isinstance(data, Mapping) and data.get("relation") == BETWEEN
+    fields = _fields(data, ("relation", "label", "other") if between else ("relation", "label"), path)
+    relation = _choice(fields["relation"], CONSTRAINT_RELATIONS, f"{path}.relation")
+    other = _label(fields["other"], f"{path}.other") if between else None
+    return Leaf(relation, _label(fields["label"], f"{path}.label"), other)  # type: ignore[arg-type]
 
 
 def _relation_and_label(data: Any, relations: tuple[str, ...], path: str, what: str) -> tuple[str, str, Any]:
@@ -290,6 +350,7 @@ RELATION_PHRASES: dict[str, str] = {
     "around": "around",
     "near": "near",
     "away": "away from",
+    "between": "between",
     "to": "to",
 }
 """How each relation (and a goal's ``to``) reads before an object: ``away`` → "away from"."""
@@ -302,6 +363,8 @@ def _relation_text(relation: str, label: str) -> str:
 def _constraint_text(constraint: Constraint, parent: int = 0) -> str:
     level = _PRECEDENCE[type(constraint)]
     if isinstance(constraint, Leaf):
+        if constraint.other is not None:
+            return f"between {name_text(constraint.label)} and {name_text(constraint.other)}"
         return _relation_text(constraint.relation, constraint.label)
     if isinstance(constraint, Not):
         return f"not {_constraint_text(constraint.arg, level)}"

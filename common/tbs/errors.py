@@ -6,6 +6,7 @@ import unicodedata
 from collections.abc import Iterable
 
 from common.errors import UserError
+from common.tbs.synonyms import VOCABULARY
 
 __all__ = [
     "MAX_LENGTH",
@@ -23,10 +24,24 @@ MAX_LENGTH = 1000
 
 _WINDOW = 76  # widest excerpt of the text shown above a caret
 
+
+def _action_words() -> str:
+    """Every accepted action word, by action: "navigate (or go, drive, move), search (or find, ...)"."""
+    parts = []
+    for action, words in VOCABULARY["ACTION"].items():
+        others = [w for w in words if w != action]
+        parts.append(f"{action} (or {', '.join(others)})" if others else action)
+    return ", ".join(parts)
+
+
 _EXPECTED_WORDS: tuple[tuple[frozenset[str], str], ...] = (
-    (frozenset({"ACTION"}), "an action (navigate, search or observe)"),
+    (frozenset({"ACTION"}), f"an action: {_action_words()}"),
     (frozenset({"MODE"}), "a mode (quickly or covertly)"),
-    (frozenset({"REL"}), "a spatial relation such as left, right, behind, front, around, near or away"),
+    (
+        frozenset({"REL", "BETWEEN"}),
+        "a spatial relation such as left, right, behind, front, around, near, away or between",
+    ),
+    (frozenset({"BAND"}), "'and' and the second object (as in 'between the building and the wall')"),
     (frozenset({"TO"}), "'to'"),
     (frozenset({"WORD", "QUOTED", "ARTICLE"}), "an object such as 'the building' or 'fire hydrant'"),
     (frozenset({"THAT"}), "'that is'"),

@@ -11,7 +11,7 @@ from lark import Lark, Token, Transformer
 from lark.exceptions import UnexpectedInput, UnexpectedToken
 from lark.lexer import Lexer
 
-from common.labels import canonical_label
+from common.labels import canonical_label, label_words
 from common.tbs.ast import (
     MAX_CONSTRAINT_DEPTH,
     And,
@@ -31,10 +31,15 @@ __all__ = ["is_search", "parse"]
 
 # --- what the grammar's rules build, before the path/goal rules of docs/tbs.md apply ----------
 
+_PAIR_WORDS = frozenset({"two", "both", "2"})
+"""Words before a plural that say "two of them" after "between"; not part of the label."""
+
 
 @dataclass(frozen=True)
 class _Noun:
     label: str
+    words: tuple[str, ...] = ()
+    column: int = 0
 
 
 @dataclass(frozen=True)
@@ -82,11 +87,25 @@ class _Build(Transformer):
     def noun(self, children: list[Any]) -> _Noun:
         _, *words = children
         first = words[0]
-        return _Noun(_label(first, str(first) if first.type == "QUOTED" else " ".join(words)))
+        if first.type == "QUOTED":
+            return _Noun(_label(first, str(first)), (), first.column)
+        return _Noun(_label(first, " ".join(words)), tuple(words), first.column)
 
     def leaf(self, children: list[Any]) -> _Expr:
         relation, noun = children
         return _Expr(Leaf(str(relation), noun.label), relation.column, 1)  # type: ignore[arg-type]
+
+    def between_two(self, children: list[Any]) -> _Expr:
+        keyword, first, _, second = children
+        return _Expr(Leaf("between", first.label, second.label), keyword.column, 1)
+
+    def between_one(self, children: list[Any]) -> _Expr:
+        # "between the two buildings", "between both cars", "between the books": one label twice.
+        keyword, noun = children
+        words = noun.words
+        if len(words) > 1 and str(words[0]).lower() in _PAIR_WORDS:
+            noun = _Noun(_label(words[1], " ".join(words[1:])), words[1:], words[1].column)
+        return _Expr(Leaf("between", noun.label, noun.label), keyword.column, 1)
 
     def not_(self, children: list[Any]) -> _Expr:
         keyword, arg = children
@@ -202,6 +221,13 @@ def _side_by_side(text: str, clause: _Clause) -> TbsSyntaxError:
 
 def _path_head(text: str, clause: _Clause) -> Leaf:
     leaf = clause.leaf
+    if leaf is not None and leaf.other is not None:
+        raise TbsSyntaxError.at(
+            text,
+            clause.expr.column,
+            "'between' describes an object here, not a way or a place to go: name the object, as in "
+            f"'go to the car between {_between_words(leaf)}'",
+        )
     if leaf is None:
         raise TbsSyntaxError.at(
             text,
@@ -210,6 +236,12 @@ def _path_head(text: str, clause: _Clause) -> Leaf:
             "not a constraint list; constraints on it follow after 'that is'",
         )
     return leaf
+
+
+def _between_words(leaf: Leaf) -> str:
+    if leaf.label == leaf.other:
+        return f"the two {label_words(leaf.label)}s"
+    return f"the {label_words(leaf.label)} and the {label_words(str(leaf.other))}"
 
 
 def _route_parts(text: str, route: _Route) -> tuple[PathConstraint | None, Goal]:
@@ -366,6 +398,105 @@ def _lint_names(text: str, tokens: list[Token]) -> None:
         index = end
 
 
+# --- everyday word order, put back in the grammar's order before parsing ---------------------------
+
+_NOUN_START = frozenset({"ARTICLE", "WORD", "QUOTED"})
+_KEEP_WORDS = frozenset({"stay", "keep"})
+"""Words that say a path constraint as its own clause: "stay away from the cars and go to the tree"."""
+
+
+def _retyped(token: Token, kind: str) -> Token:
+    return Token.new_borrow_pos(kind, token.value, token)
+
+
+def _between_and(tokens: list[Token]) -> list[Token]:
+    """Call the "and" of "between the building and the wall" BAND, so LALR(1) tells it from the operator.
+
+    It is the first "and" after "between" and one noun that a noun follows; an
+    "and" that a relation follows ("between the cars and near the tree") is the operator.
+    """
+    tokens = list(tokens)
+    for index, token in enumerate(tokens):
+        if token.type != "BETWEEN":
+            continue
+        at = index + 1
+        if at < len(tokens) and tokens[at].type == "ARTICLE":
+            at += 1
+        if at < len(tokens) and tokens[at].type == "QUOTED":
+            at += 1
+        else:
+            while at < len(tokens) and tokens[at].type == "WORD":
+                at += 1
+        if (
+            at + 1 < len(tokens)
+            and at > index + 1
+            and tokens[at].type == "AND"
+            and tokens[at + 1].type in _NOUN_START
+        ):
+            tokens[at] = _retyped(tokens[at], "BAND")
+    return tokens
+
+
+def _keep_clause(text: str, tokens: list[Token]) -> list[Token]:
+    """ "stay away from X and go to Y" and "go to Y and stay away from X" as "go away from X to Y"."""
+
+    def is_keep(index: int) -> bool:
+        return (
+            index + 1 < len(tokens)
+            and tokens[index].type == "WORD"
+            and str(tokens[index]).lower() in _KEEP_WORDS
+            and tokens[index + 1].type == "REL"
+        )
+
+    if is_keep(0):
+        joint = next(
+            (
+                i
+                for i in range(2, len(tokens) - 1)
+                if tokens[i].type == "AND" and tokens[i + 1].type == "ACTION"
+            ),
+            None,
+        )
+        if joint is None:
+            raise TbsSyntaxError.at(
+                text,
+                tokens[0].column,
+                f"'{tokens[0]}' says how to go, but no action follows it; write the action first, as in "
+                "'go away from the cars to the tree', or 'stay away from the cars and go to the tree'",
+            )
+        return [tokens[joint + 1], *tokens[1:joint], *tokens[joint + 2 :]]
+    if tokens and tokens[0].type == "ACTION":
+        joint = next(
+            (i for i in range(2, len(tokens) - 1) if tokens[i].type == "AND" and is_keep(i + 1)), None
+        )
+        if joint is not None:
+            return [tokens[0], *tokens[joint + 2 :], *tokens[1:joint]]
+    return tokens
+
+
+def _trailing_mode(tokens: list[Token]) -> tuple[list[Token], Token | None]:
+    """A mode said last ("drive to the car quickly"), taken out to be put where the grammar has it."""
+    end = len(tokens) - 1 if tokens and tokens[-1].type == "DOT" else len(tokens)
+    if end < 3 or tokens[end - 1].type != "MODE":
+        return tokens, None
+    return [*tokens[: end - 1], *tokens[end:]], tokens[end - 1]
+
+
+def _mode_first(text: str, tokens: list[Token], mode: Token | None) -> list[Token]:
+    """The mode right after the action; two modes have no single meaning, and the error says so."""
+    if mode is None:
+        return tokens
+    earlier = [t for t in tokens if t.type == "MODE"]
+    if earlier:
+        raise TbsSyntaxError.at(
+            text,
+            mode.column,
+            f"two modes, '{earlier[0]}' and '{mode}'; a command has one: keep the one you mean, as in "
+            f"'go {mode} to the car'",
+        )
+    return [tokens[0], mode, *tokens[1:]]
+
+
 def parse(text: str) -> Command:
     """Parse TBS text into a :class:`~common.tbs.ast.Command`.
 
@@ -376,7 +507,8 @@ def parse(text: str) -> Command:
     """
     if not isinstance(text, str):
         raise TypeError(f"TBS text must be a str, not {type(text).__name__}")
-    tokens = tokenize(text)
+    tokens, mode = _trailing_mode(tokenize(text))
+    tokens = _between_and(_mode_first(text, _keep_clause(text, tokens), mode))
     try:
         action, subject = _lark().parse(tokens)
     except UnexpectedToken as error:

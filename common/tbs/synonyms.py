@@ -73,6 +73,7 @@ VOCABULARY: dict[str, dict[str, tuple[str, ...]]] = {
         "near": ("near", "near of", "near to", "close to", "next to", "by", "beside", "nearby"),
         "away": ("away", "away of", "away from", "far from", "far away from"),
     },
+    "BETWEEN": {"between": ("between", "in between")},
     "TO": {"to": ("to", "towards", "toward")},
     "AND": {"and": ("and", "but")},
     "OR": {"or": ("or",)},
@@ -92,6 +93,7 @@ KIND_NAMES: dict[str, str] = {
     "ACTION": "action",
     "MODE": "mode",
     "REL": "relation",
+    "BETWEEN": "relation",
     "TO": "word",
     "AND": "operator",
     "OR": "operator",
@@ -119,7 +121,7 @@ RESERVED: frozenset[str] = frozenset(
 )  # "of", "is", "are" only ever follow another keyword; alone they signal a mistake, not a label word.
 """Words that never belong to an object's name: single-word phrases and the first word of longer ones."""
 
-KEYWORD_KINDS: frozenset[str] = frozenset({"ACTION", "MODE", "REL", "TO", "AND", "OR", "NOT"})
+KEYWORD_KINDS: frozenset[str] = frozenset({"ACTION", "MODE", "REL", "BETWEEN", "TO", "AND", "OR", "NOT"})
 """The kinds of word a misspelling is checked against: the ones that carry meaning."""
 
 

@@ -316,7 +316,9 @@ def _landmark_words(command: Command, world: World) -> str:
     """The constraint in words with each landmark's likeliest object: "behind building 5"."""
     if command.goal.constraints is None:
         return ""
-    labels = label_posteriors(world.objects, [leaf.label for leaf in leaves(command.goal.constraints)])
+    labels = label_posteriors(
+        world.objects, [name for leaf in leaves(command.goal.constraints) for name in leaf.labels]
+    )
     parts = []
     for leaf in leaves(command.goal.constraints):
         likelihood = labels.likelihood(leaf.label)

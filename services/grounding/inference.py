@@ -20,8 +20,19 @@ from common.labels import UNKNOWN_GOAL_WARNING, label_key, label_words, unknown_
 from common.pathcost import PathCostFn, PathCostQuery
 from common.route import Route
 from common.scene import Pose, SceneObject
-from common.tbs.ast import And, Command, Constraint, Goal, Leaf, Not, constraint_to_text, leaves
+from common.tbs.ast import (
+    And,
+    Command,
+    Constraint,
+    Goal,
+    Leaf,
+    Not,
+    constraint_to_text,
+    leaves,
+    without_repeats,
+)
 from common.world import World, pose_record
+from services.grounding.between import between_acceptance, reference_pairs
 from services.grounding.features import WorldGeometry, pair_geometry, world_geometry
 from services.grounding.labels import BUILDING, LabelPosteriors, label_posteriors
 from services.grounding.relations import (
@@ -41,6 +52,7 @@ __all__ = [
     "PathCostUnavailable",
     "ScoredObject",
     "choice_from_acceptance",
+    "choice_from_log_acceptance",
     "command_symbols",
     "ground",
     "hypothetical_acceptance",
@@ -240,10 +252,10 @@ class GroundingResult:
 def command_symbols(command: Command) -> list[str]:
     """Every label the command names: goal, path landmark, and the references of their constraints."""
     symbols = [command.goal.label]
-    symbols += [leaf.label for leaf in leaves(command.goal.constraints)]
+    symbols += [name for leaf in leaves(command.goal.constraints) for name in leaf.labels]
     if command.path_constraints is not None:
         symbols.append(command.path_constraints.label)
-        symbols += [leaf.label for leaf in leaves(command.path_constraints.constraints)]
+        symbols += [name for leaf in leaves(command.path_constraints.constraints) for name in leaf.labels]
     return symbols
 
 
@@ -338,10 +350,29 @@ class _Grounder:
 
     def leaf(self, leaf: Leaf, label: str) -> NDArray[np.float64]:
         """Eq. 4, Σ_i P_ψ(o_i) P_{R, o_i}(o_j); graded, the same mixture of acceptabilities A_{R,o_i}."""
+        if leaf.other is not None:
+            return self.between(leaf)
         kept, prior, pairs = self.references(leaf.label, label)
         if self.graded:
             return prior @ applicability(pairs, kept, self.weights, leaf.relation)
         return prior @ relation_distribution(pairs, kept, self.weights, leaf.relation)
+
+    def between(self, leaf: Leaf) -> NDArray[np.float64]:
+        """Eq. 4 over pairs of references: Σ_(a, b) P(a) P(b) A(o; a, b), a ≠ b (``between.py``).
+
+        In the paper's composition each pair's ratings are normalised over the candidates first, as Eq. 3's.
+        """
+        mass = self.settings.reference_mass
+        first = reference_candidates(self.labels, leaf.label, mass)
+        second = reference_candidates(self.labels, str(leaf.other), mass)
+        a, b, weight = reference_pairs(self.geometry, first, second, mass)
+        if not len(weight):
+            return np.zeros(len(self.ids))
+        rows = between_acceptance(self.geometry, a, b)
+        if not self.graded:
+            totals = rows.sum(axis=1, keepdims=True)
+            rows = np.divide(rows, totals, out=np.zeros_like(rows), where=totals > 0)
+        return weight @ rows
 
     def evaluate(self, node: Constraint, target: str, label: str) -> NDArray[np.float64]:
         """Algorithm 2: how well each object satisfies ``node``, post-order.
@@ -352,6 +383,8 @@ class _Grounder:
         sides of an "and" beats one perfect on one side and bad on the other.
         In the paper's composition each node is normalised (``node_scale``).
         """
+        if self.graded:
+            return np.exp(self.log_acceptance(node, target, label))
         if isinstance(node, Leaf):
             values = self.leaf(node, label)
         elif isinstance(node, Not):
@@ -360,18 +393,44 @@ class _Grounder:
             left = self.evaluate(node.left, target, label)
             right = self.evaluate(node.right, target, label)
             values = left * right if isinstance(node, And) else left + right - left * right
-        values = np.clip(values, 0.0, 1.0 if self.graded else None)
+        values = np.clip(values, 0.0, None)
         total, peak = values.sum(), values.max()
+        self._explain(node, target, peak > 0, values / total if peak > 0 else values)
+        return values / total if self.settings.node_scale == "sum" else values / peak
+
+    def log_acceptance(self, node: Constraint, target: str, label: str) -> NDArray[np.float64]:
+        """Graded: the log of each object's acceptability of ``node``, so that a long "and" cannot underflow.
+
+        and adds logs, not is log(1 - a), or is log(1 - (1 - a)(1 - b)), each
+        computed without leaving log space where a value is tiny.
+        """
+        if isinstance(node, Leaf):
+            with np.errstate(divide="ignore"):
+                values = np.log(np.clip(self.leaf(node, label), 0.0, 1.0))
+        elif isinstance(node, Not):
+            values = _log_one_minus(self.log_acceptance(node.arg, target, label))
+        else:
+            left = self.log_acceptance(node.left, target, label)
+            right = self.log_acceptance(node.right, target, label)
+            if isinstance(node, And):
+                values = left + right
+            else:
+                values = _log_one_minus(_log_one_minus(left) + _log_one_minus(right))
+        values = np.minimum(values, 0.0)
+        peak = values.max()
+        shown = np.exp(values - peak) if np.isfinite(peak) else np.zeros_like(values)
+        self._explain(
+            node, target, bool(np.isfinite(peak)), shown / shown.sum() if shown.sum() > 0 else shown
+        )
+        return values
+
+    def _explain(self, node: Constraint, target: str, possible: bool, shown: NDArray[np.float64]) -> None:
         text = constraint_to_text(node)
-        if not peak > 0:
+        if not possible:
             raise GroundingError("no_candidate", f"no object can satisfy '{text}'")
-        shown = values / total
         self.explanations.append(
             Explanation(target, text, _top(self.ids, shown, self.settings.explanation_top))
         )
-        if self.graded:
-            return values
-        return shown if self.settings.node_scale == "sum" else values / peak
 
     def tree(self, node: Constraint | None, target: str, label: str) -> NDArray[np.float64]:
         """P_T of a constraint tree (Eq. 3 and Algorithm 2); uniform when there is none."""
@@ -388,8 +447,9 @@ class _Grounder:
         weights' sharpness (fitted to people's choices). With one leaf, one
         reference and sure labels this is Eq. 3 again, a softmax of κ a w_R · φ.
         """
-        q = self.labels.likelihood(label) * self.evaluate(node, target, label)
-        return choice_from_acceptance(q, self.weights.sharpness or DEFAULT_SHARPNESS)
+        with np.errstate(divide="ignore"):
+            log_q = np.log(self.labels.likelihood(label)) + self.log_acceptance(node, target, label)
+        return choice_from_log_acceptance(log_q, self.weights.sharpness or DEFAULT_SHARPNESS)
 
 
 def hypothetical_acceptance(
@@ -427,7 +487,7 @@ def hypothetical_acceptance(
         for k, polygon in enumerate(footprints)
     )
     objects = world.objects + hypotheticals
-    symbols = [goal.label, *(leaf.label for leaf in leaves(goal.constraints))]
+    symbols = [goal.label, *(name for leaf in leaves(goal.constraints) for name in leaf.labels)]
     labels = label_posteriors(world.objects, symbols, settings.epsilon)
     # The hypothetical rows: the goal's label for sure (columns as the real objects' labels give them).
     matrix = np.zeros((len(objects), labels.matrix.shape[1]))
@@ -442,7 +502,31 @@ def hypothetical_acceptance(
     grounder = _Grounder(
         world_geometry(objects), extended, pose, weights, graded, ids, candidate_weights=candidate_weights
     )
-    return grounder.evaluate(goal.constraints, "goal", goal.label)[real:]
+    return grounder.evaluate(without_repeats(goal.constraints), "goal", goal.label)[real:]
+
+
+def _log_one_minus(log_a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """log(1 - a) from log a, accurate at both ends (log1p(-a) near 0, log(-expm1) near 1)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        near_one = log_a > -math.log(2.0)
+        return np.where(near_one, np.log(-np.expm1(np.minimum(log_a, 0.0))), np.log1p(-np.exp(log_a)))
+
+
+def choice_from_log_acceptance(log_q: NDArray[np.float64], sharpness: float) -> NDArray[np.float64]:
+    """P(o) ∝ (q / (1 - q))^κ from log q (unnormalised, its peak 1); zeros where q = 0.
+
+    Only the top is clipped (a sure q keeps finite odds); a q however small
+    keeps its own odds, so a long "and" that makes every q tiny still ranks
+    the objects by their labels and relations instead of flattening them.
+    """
+    log_q = np.minimum(log_q, math.log1p(-ACCEPTANCE_CLIP))
+    possible = np.isfinite(log_q)
+    if not possible.any():
+        return np.zeros_like(log_q)
+    scores = np.where(
+        possible, sharpness * (log_q - _log_one_minus(np.where(possible, log_q, -1.0))), -np.inf
+    )
+    return np.where(possible, np.exp(scores - scores[possible].max()), 0.0)
 
 
 def choice_from_acceptance(q: NDArray[np.float64], sharpness: float) -> NDArray[np.float64]:
@@ -668,6 +752,7 @@ def _target(
     labels: LabelPosteriors, grounder: _Grounder, label: str, constraints: Constraint | None, target: str
 ) -> NDArray[np.float64]:
     """P_ψ(o) P_T(o) of the goal or the path landmark; raises no_candidate when it is zero everywhere."""
+    constraints = without_repeats(constraints)
     if constraints is not None and grounder.graded:
         values = grounder.choice(constraints, target, label)
     else:

@@ -19,7 +19,7 @@ from common.tbs import (
 
 pytestmark = pytest.mark.unit
 
-RELATION_WORDS = "a spatial relation such as left, right, behind, front, around, near or away"
+RELATION_WORDS = "a spatial relation such as left, right, behind, front, around, near, away or between"
 
 
 def error_of(text: str) -> TbsError:

@@ -74,7 +74,8 @@ def test_or_of_the_same_constraint_is_that_constraint() -> None:
 
 def test_without_repeats_keeps_first_places_and_distinct_operands() -> None:
     tree = parse(
-        "go to the car near Tree and left of Bench and near Tree and (left of Bench or near Pole or left of Bench)"
+        "go to the car near Tree and left of Bench and near Tree "
+        "and (left of Bench or near Pole or left of Bench)"
     ).goal
     assert (
         constraint_to_text(without_repeats(tree.constraints))

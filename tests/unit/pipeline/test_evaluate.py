@@ -37,7 +37,7 @@ def test_every_held_out_scene_scaled_grounds_the_same(factor: float) -> None:
 
 
 def test_the_frozen_test_set_is_apart_from_the_development_set() -> None:
-    """Its own scenes (none shared with the development set), three scales, rules in its author's docstring."""
+    """Its own scenes (none shared with the development set), three scales, a why for every case."""
     test, development = load_judged_set(TEST_SET), load_judged_set()
     assert len(test) >= 40 and {c.scale for c in test} == set(SCALES)
     assert not {c.scene_name for c in test} & {c.scene_name for c in development}

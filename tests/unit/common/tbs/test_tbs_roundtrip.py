@@ -67,7 +67,10 @@ def _name(words: list[str]) -> str | None:
 
 
 labels = st.lists(_WORDS, min_size=1, max_size=3).map(_name).filter(lambda name: name is not None)
-leaf_nodes = st.builds(Leaf, st.sampled_from(RELATIONS), labels)
+leaf_nodes = st.one_of(
+    st.builds(Leaf, st.sampled_from(RELATIONS), labels),
+    st.builds(lambda first, second: Leaf("between", first, second), labels, labels),
+)
 constraints = st.recursive(
     leaf_nodes,
     lambda inner: st.one_of(

@@ -35,6 +35,7 @@ from common.world import World, pose_record
 from services.grounding.between import between_acceptance, reference_pairs
 from services.grounding.features import WorldGeometry, pair_geometry, world_geometry
 from services.grounding.labels import BUILDING, LabelPosteriors, label_posteriors
+from services.grounding.proximity import PROJECTIVE, nearest_on_side
 from services.grounding.relations import (
     RelationWeights,
     applicability,
@@ -354,7 +355,10 @@ class _Grounder:
             return self.between(leaf)
         kept, prior, pairs = self.references(leaf.label, label)
         if self.graded:
-            return prior @ applicability(pairs, kept, self.weights, leaf.relation)
+            ratings = applicability(pairs, kept, self.weights, leaf.relation)
+            if leaf.relation in PROJECTIVE:
+                ratings = nearest_on_side(ratings, pairs, leaf.relation)
+            return prior @ ratings
         return prior @ relation_distribution(pairs, kept, self.weights, leaf.relation)
 
     def between(self, leaf: Leaf) -> NDArray[np.float64]:

@@ -28,6 +28,12 @@ __all__ = ["loop_goal_distribution", "run", "tiled_scene"]
 COMMAND = "Navigate to Car behind of Grass or left of Grass and near of Building"
 """The longest command of Table I: three leaves, an 'and' and an 'or'."""
 
+BETWEEN_COMMAND = "Navigate to the car between the building and the grass and near of Building"
+"""Three leaves, one of them 'between' (reference pairs, each pair's angle at every object)."""
+
+BETWEEN_TARGET = 1.2
+"""The 'between' command at 1,000 objects may take at most this times the Table I command's median."""
+
 SIZES = (18, 100, 1000)
 TILE_M = 30.0
 
@@ -214,6 +220,22 @@ def run() -> str:
             max_seconds=60.0,
         )
         rows += [ours, prepared, first, costed, peer]
+        if count == 1000:
+            between_command = parse(BETWEEN_COMMAND)
+            between = measure(
+                f"n={count}: vectorised, no path cost, the 'between' command",
+                lambda s=scene, c=between_command: ground(
+                    c, world_from_scene(s), s.robot, settings=off, weights=weights
+                ),
+                repeat=10,
+            )
+            rows.append(between)
+            ratio = between.median / ours.median
+            verdict = "within" if ratio <= BETWEEN_TARGET else "NOT within"
+            speedups.append(
+                f"n={count}: `{BETWEEN_COMMAND}` takes {ratio:.2f}× the Table I command's median, "
+                f"{verdict} the target of {BETWEEN_TARGET:g}×"
+            )
         speedups.append(
             f"n={count}: the vectorised core is {peer.median / ours.median:.0f}× faster than the loop; "
             f"with path costs, {peer.median / first.median:.0f}× (first command) and "

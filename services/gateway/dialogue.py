@@ -50,7 +50,9 @@ class ConversationSettings:
     ``search_deadline_s``: the same for a search, which drives the robot round.
     ``clarify_ratio``: ask which object is meant when the second goal's
     probability is at least this fraction of the first's. ``candidates``: how
-    many objects a clarify (or ok) reply lists. ``clarify_ttl_s``: how long a
+    many objects a clarify (or ok) reply lists at most; ``plausible_share``: an object is listed only
+    when its probability is at least this share of the likeliest's (a person does not offer the
+    asphalt at p = 0.01 for "the mailbox"). ``clarify_ttl_s``: how long a
     client's next message may still answer a clarify reply. ``remembered``:
     how many answered command ids are kept, so that a late or duplicate
     message about one is recognised and ignored. ``max_clarifications``: open
@@ -62,6 +64,7 @@ class ConversationSettings:
     search_deadline_s: float = 900.0
     clarify_ratio: float = 0.75
     candidates: int = 3
+    plausible_share: float = 0.1
     clarify_ttl_s: float = 300.0
     remembered: int = 10_000
     max_clarifications: int = 10_000
@@ -657,7 +660,7 @@ class Conversation:
         goal = grounding.goal
         landmark = grounding.path_landmark
         others = [d for d in grounding.goal_distribution if d.id != goal.id]
-        candidates = self._candidates(others, describe, first_index=2)
+        candidates = self._candidates(others, describe, first_index=2, likeliest=goal.probability)
         mode = pending.command.mode
         how = f" {mode}" if mode else ""
         via = ""
@@ -736,9 +739,20 @@ class Conversation:
         )
 
     def _candidates(
-        self, distribution: Sequence[messages.ScoredObject], describe: Describe, first_index: int = 1
+        self,
+        distribution: Sequence[messages.ScoredObject],
+        describe: Describe,
+        first_index: int = 1,
+        likeliest: float | None = None,
     ) -> list[Candidate]:
-        chosen = distribution[: self.settings.candidates]
+        """The plausible objects to offer: at most ``candidates``, each at least ``plausible_share`` of the
+        likeliest's probability (the answer's in an ok reply, the first's in a clarify)."""
+        if not distribution:
+            return []
+        floor = self.settings.plausible_share * (
+            distribution[0].probability if likeliest is None else likeliest
+        )
+        chosen = [d for d in distribution[: self.settings.candidates] if d.probability >= floor]
         return [Candidate(first_index + i, d.id, d.probability, describe(d.id)) for i, d in enumerate(chosen)]
 
     def _reply(

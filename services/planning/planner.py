@@ -19,9 +19,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from common import messages
 from common.codec import now_ns
+from common.raycast import segments_from_polygons
 from common.route import PLAIN_ROUTE, Route
 from common.scene import Pose, SceneObject
 from common.tbs.ast import GOAL_RELATIONS
+from common.visibility import points_in_sight
 from common.world import World
 from services.planning.around import (
     LOOP_SWEEP,
@@ -176,6 +178,40 @@ class GoalRegion:
         (r, c), (h, w) = self.offset, self.local_cells.shape
         chosen = values[r : r + h, c : c + w][self.local_cells]
         return float(chosen.min()) if len(chosen) else math.inf
+
+
+def _out_of_sight(
+    obj: SceneObject,
+    viewer: Pose,
+    *,
+    cell_xy: tuple[NDArray[np.float64], NDArray[np.float64]],
+    node_xy: tuple[NDArray[np.float64], NDArray[np.float64]],
+    cells: NDArray[np.bool_],
+    nodes: NDArray[np.bool_],
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """'Behind' as a goal: of the far side's cells and nodes, those the object hides from the viewer.
+
+    People mean the far side out of the viewer's sight, not a near corner that
+    counts as the back face but stands in plain view. Where the object hides
+    none of them (too small, or the viewer on its axis at a corner), the far side as it is.
+    """
+    occluder = segments_from_polygons([np.asarray(obj.polygon, dtype=np.float64)])
+    reach = 2.0 * float(np.hypot(cell_xy[0] - viewer.x, cell_xy[1] - viewer.y).max()) + 1.0
+
+    def hidden(
+        xy: tuple[NDArray[np.float64], NDArray[np.float64]], where: NDArray[np.bool_]
+    ) -> NDArray[np.bool_]:
+        out = np.zeros(where.shape, dtype=bool)
+        points = np.column_stack([xy[0][where], xy[1][where]])
+        if len(points):
+            out[where] = ~points_in_sight(viewer.xy, points, occluder, reach)
+        return out
+
+    hidden_cells = hidden(cell_xy, cells)
+    hidden_nodes = hidden(node_xy, nodes) & corner_nodes(hidden_cells)
+    if not hidden_cells.any() or not hidden_nodes.any():
+        return cells, nodes
+    return hidden_cells, hidden_nodes
 
 
 @dataclass(frozen=True)
@@ -459,6 +495,15 @@ class Planner:
                 grid.origin[1] + np.arange(near.r0, near.r1 + 1) * grid.resolution,
             )
             nodes &= corner_nodes(cells) & (side_of(frame, node_xs, node_ys) == SIDES.index(relation))
+            if relation == "behind":
+                cells, nodes = _out_of_sight(
+                    maps.objects[k],
+                    where,
+                    cell_xy=(xs, ys),
+                    node_xy=(node_xs, node_ys),
+                    cells=cells,
+                    nodes=nodes,
+                )
         elif start_inside and inner[start]:
             # The robot already stands within the goal's margin: it is there.
             cells = cells.copy()

@@ -605,3 +605,19 @@ def test_two_warnings_read_as_two_sentences():
         " No object is labelled Truck; the answer has low confidence."
         " No object is labelled Hydrant; the answer has low confidence."
     )
+
+
+def test_only_plausible_objects_are_offered():
+    """A clarify lists no object far less likely than the first, an ok reply none far below the answer."""
+    spread = scored(("17", 0.46), ("18", 0.44), ("14", 0.01))
+    talk = Conversation(ConversationSettings(clarify_ratio=0.8))
+    first = talk.receive("Navigate to the car near the grass", "c1", now=0.0)
+    clarify = wire(talk.on_grounding(grounding(first.command_id, spread, stamp_ns=1), 0.0, describe))
+    offered = clarify[first.command_id]["candidates"]
+    assert [c["id"] for c in offered] == ["17", "18"]
+    assert "p = 0.01" not in clarify[first.command_id]["message"]
+    talk = Conversation()
+    command_id = started(talk)
+    sure = scored(("15", 0.95), ("16", 0.045), ("14", 0.005))
+    replies = deliver(talk, command_id, ["grounding", "plan"], distribution=sure)
+    assert [c["id"] for c in replies[0][1]["candidates"]] == []

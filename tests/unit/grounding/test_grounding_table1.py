@@ -132,6 +132,38 @@ def test_table_i_with_the_planners_path_costs(scene_world, text: str, accepted: 
     assert result.goal.id in accepted, f"{text}: got {result.goal.id}, a person accepts {accepted}: {why}"
 
 
+def test_the_papers_own_model_run_literally_is_reported_as_it_scores(scene_world) -> None:
+    """The paper's model (metre features, Eq. 3, Algorithm 2 summed) gets fewer; meaning.md says how many."""
+    from pathlib import Path
+
+    from services.grounding.relations import shipped_weights
+    from services.pipeline.chain import planner_path_costs
+
+    scene, world = scene_world
+    costs = planner_path_costs()
+    counts = {}
+    for factor in (False, True):
+        settings = GroundingSettings(path_cost=factor, composition="paper", node_scale="sum")
+        counts[factor] = sum(
+            ground(
+                parse(text),
+                world,
+                scene.robot,
+                settings=settings,
+                weights=shipped_weights("paper"),
+                path_costs=costs,
+            ).goal.id
+            in accepted
+            for text, accepted, _ in TABLE_I
+        )
+    assert 10 <= counts[True] <= counts[False] < len(TABLE_I)
+    meaning = (Path(__file__).parents[3] / "docs" / "meaning.md").read_text(encoding="utf-8")
+    assert (
+        f"the paper's own model run literally gets {counts[True]} of 15 with the path-cost factor and "
+        f"{counts[False]} without" in " ".join(meaning.split())
+    )
+
+
 def test_the_papers_reading_of_or_then_and() -> None:
     """Read left to right, as the paper's 17 suggests: (behind or left of the grass) and near a building.
 

@@ -337,9 +337,18 @@ class PairGeometry:
 
 
 def _reference_axes(
-    geometry: WorldGeometry, references: NDArray[np.intp], building: NDArray[np.bool_], robot: Pose
+    geometry: WorldGeometry,
+    references: NDArray[np.intp],
+    building: NDArray[np.bool_],
+    robot: Pose,
+    facing: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     view = geometry.centres[references] - robot.xy
+    if facing is not None:
+        # A reference whose front the world shows (a door): the axis runs from that side through it,
+        # as if the viewer stood there; NaN rows keep the robot's view.
+        known = np.isfinite(facing[:, 0])
+        view = np.where(known[:, None], geometry.centres[references] - np.nan_to_num(facing), view)
     norms = np.hypot(view[:, 0], view[:, 1])
     heading = np.array([np.cos(robot.yaw), np.sin(robot.yaw)])
     # A reference under the robot has no viewing direction: the robot's heading stands in.
@@ -366,6 +375,8 @@ def pair_geometry(
     building: NDArray[np.bool_],
     robot: Pose,
     candidates: NDArray[np.float64] | None = None,
+    *,
+    facing: NDArray[np.float64] | None = None,
 ) -> PairGeometry:
     """The primitives of Sec. V-B for references × all objects, from the robot's position.
 
@@ -373,10 +384,12 @@ def pair_geometry(
     building: its nearest PCA axis replaces the robot→reference axis and the
     paper's distance is to its nearest vertex. ``candidates`` weighs the
     objects ``context_gap`` compares with (see :class:`PairGeometry`).
+    ``facing[r]``, where finite, is a point on the side that is the
+    reference's front (its door): the axis runs from there, not from the robot.
     """
     references = np.asarray(references, dtype=np.intp)
     building = np.asarray(building, dtype=bool)
-    axes = _reference_axes(geometry, references, building, robot)
+    axes = _reference_axes(geometry, references, building, robot, facing)
     return PairGeometry(geometry, references, building, axes, candidates)
 
 

@@ -33,6 +33,7 @@ from common.tbs.ast import (
 )
 from common.world import World, pose_record
 from services.grounding.between import between_acceptance, reference_pairs
+from services.grounding.facades import FACADE_RELATIONS, door_sides
 from services.grounding.features import WorldGeometry, pair_geometry, world_geometry
 from services.grounding.labels import BUILDING, LabelPosteriors, label_posteriors
 from services.grounding.proximity import PROJECTIVE, nearest_on_side
@@ -325,26 +326,42 @@ class _Grounder:
     candidate_weights: NDArray[np.float64] | None = None
     """Weights of the objects "near compared to what" is measured against; None: the target's posterior."""
 
+    nearest_of_several: bool = True
+    """Whether of several candidates in one direction the one next to the reference is preferred: a choice
+    among objects, not how acceptable a place is (a search's hypothetical objects are rated without it)."""
+
     @property
     def graded(self) -> bool:
         """Whether leaves are acceptabilities combined as probabilities (else Eq. 3 and Algorithm 2)."""
         return self.settings.composition == "graded"
 
-    def references(self, label: str, target: str) -> tuple[NDArray[np.intp], NDArray[np.float64], Any]:
+    def references(
+        self, label: str, target: str, *, by_doors: bool = False
+    ) -> tuple[NDArray[np.intp], NDArray[np.float64], Any]:
         """The reference candidates of a label, their renormalised posterior, and their pair geometry.
 
         The geometry measures "near compared to what" against the objects that
         may be the ``target`` label (the goal's or the path landmark's).
+        ``by_doors``: a building with a door takes the door's side as its front.
         """
-        key = (label, target)
+        key = (label, target, by_doors)
         if key not in self._references:
             kept, prior = reference_candidates(self.labels, label, self.settings.reference_mass)
             building = is_building(self.labels, kept, self.settings.building_threshold)
+            facing = door_sides(self.geometry, self.labels, kept, building) if by_doors else None
+            if by_doors and facing is None:  # no door: the same frame, computed once
+                self._references[key] = self.references(label, target)
+                return self._references[key]
             candidates = self.candidate_weights
             if candidates is None:
                 candidates = self.labels.posterior(target)
             pairs = pair_geometry(
-                self.geometry, kept, building, self.robot, candidates if candidates.sum() > 0 else None
+                self.geometry,
+                kept,
+                building,
+                self.robot,
+                candidates if candidates.sum() > 0 else None,
+                facing=facing,
             )
             self._references[key] = (kept, prior, pairs)
         return self._references[key]
@@ -353,10 +370,10 @@ class _Grounder:
         """Eq. 4, Σ_i P_ψ(o_i) P_{R, o_i}(o_j); graded, the same mixture of acceptabilities A_{R,o_i}."""
         if leaf.other is not None:
             return self.between(leaf)
-        kept, prior, pairs = self.references(leaf.label, label)
+        kept, prior, pairs = self.references(leaf.label, label, by_doors=leaf.relation in FACADE_RELATIONS)
         if self.graded:
             ratings = applicability(pairs, kept, self.weights, leaf.relation)
-            if leaf.relation in PROJECTIVE:
+            if leaf.relation in PROJECTIVE and self.nearest_of_several:
                 ratings = nearest_on_side(ratings, pairs, leaf.relation)
             return prior @ ratings
         return prior @ relation_distribution(pairs, kept, self.weights, leaf.relation)
@@ -504,7 +521,14 @@ def hypothetical_acceptance(
     candidate_weights = np.concatenate([context if context.sum() > 0 else np.ones(real), np.zeros(count)])
     graded = dataclasses.replace(settings, composition="graded")
     grounder = _Grounder(
-        world_geometry(objects), extended, pose, weights, graded, ids, candidate_weights=candidate_weights
+        world_geometry(objects),
+        extended,
+        pose,
+        weights,
+        graded,
+        ids,
+        candidate_weights=candidate_weights,
+        nearest_of_several=False,
     )
     return grounder.evaluate(without_repeats(goal.constraints), "goal", goal.label)[real:]
 

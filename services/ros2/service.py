@@ -460,8 +460,12 @@ def main(argv: list[str] | None = None) -> int:
     environ = ros_environment()
     if environ is not None:
         os.execve(sys.executable, [sys.executable, "-m", "services.ros2.service", *argv], environ)
+    own_flags = argv[: argv.index("--ros-args")] if "--ros-args" in argv else argv
+    # Help is text about the flags: it needs no ROS 2, so a user can read it before installing the extra.
+    asks_help = bool({"-h", "--help"} & set(own_flags))
     try:
-        import rclpy  # noqa: F401
+        if not asks_help:
+            import rclpy  # noqa: F401
     except ImportError:
         print(
             "tbsnav ros2: rclpy is not installed; install the ROS 2 extra: pip install -e '.[ros2]'",

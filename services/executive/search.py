@@ -353,7 +353,9 @@ def landmark_words(command: Command, world: World, pinned: dict[str, str] | None
     building 5"."""
     if command.goal.constraints is None:
         return ""
-    labels = label_posteriors(world.objects, [leaf.label for leaf in leaves(command.goal.constraints)])
+    labels = label_posteriors(
+        world.objects, [name for leaf in leaves(command.goal.constraints) for name in leaf.labels]
+    )
     parts = []
     for leaf in leaves(command.goal.constraints):
         if pinned and leaf.label in pinned:

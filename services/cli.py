@@ -61,6 +61,10 @@ COMMANDS: dict[str, Entry] = {
         "make relation examples: show a scene, take a command and the object you mean",
         ("services.grounding.learning.cli",),
     ),
+    "study": Entry(
+        "a user study with people (the paper's Table II): make one, then report the participants' answers",
+        ("services.people.cli",),
+    ),
     "demonstrate": Entry(
         "draw a path for a navigation term (typed or clicked), see its score, keep it to learn from",
         ("services.planning.learning.cli",),

@@ -15,7 +15,6 @@ from numpy.typing import NDArray
 from scipy.special import expit
 
 from common.errors import UserError
-from common.system import DEPLOY_DIR
 from services.grounding.features import FEATURE_SETS, PairGeometry, linear_scores
 
 __all__ = [
@@ -57,7 +56,7 @@ WEIGHTS_DIR = Path(__file__).with_name("weights")
 """Where the shipped weights live."""
 
 PROFILES_ENV = "TBSNAV_PROFILES"
-"""Environment variable naming the folder of profiles (default ``deploy/profiles``)."""
+"""Environment variable naming the folder of profiles (default ``profiles`` in the working folder)."""
 
 
 class WeightsError(UserError):
@@ -324,15 +323,16 @@ def shipped_weights(feature_set: str = DEFAULT_FEATURE_SET) -> RelationWeights:
 
 
 def profile_dir(name: str) -> Path:
-    """The folder of profile ``name``: ``$TBSNAV_PROFILES/NAME`` or ``deploy/profiles/NAME``.
+    """The folder of profile ``name``: ``$TBSNAV_PROFILES/NAME`` or ``./profiles/NAME``.
 
-    A name with a ``/`` is taken as the folder itself.
+    A name with a ``/`` is taken as the folder itself. The default is under the working folder, not
+    the installed package: a person's examples are theirs, not the program's.
     """
     if not name or name in {".", ".."}:
         raise WeightsError(f"not a profile name: {name!r}")
     if "/" in name or os.sep in name:
         return Path(name)
-    root = Path(os.environ.get(PROFILES_ENV) or DEPLOY_DIR / "profiles")
+    root = Path(os.environ.get(PROFILES_ENV) or Path.cwd() / "profiles")
     return root / name
 
 

@@ -7,6 +7,7 @@ import asyncio
 import os
 import sys
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from common import stopping
@@ -18,6 +19,7 @@ from common.bus import (
     open_session,
     zenoh_config,
 )
+from common.errors import UserError
 from common.keys import Keys
 from common.system import load_system
 
@@ -62,15 +64,39 @@ def console(args: argparse.Namespace) -> int:
     except ValueError as error:
         print(f"tbsnav console: {error}", file=sys.stderr)
         return 2
+    try:
+        people = _people_settings(args)
+    except UserError as error:
+        print(f"tbsnav console: {error}", file=sys.stderr)
+        return 2
     session, keys, via, status = _session("console", args)
     if session is None or keys is None:
         return status
     with session:
         return asyncio.run(
             _serve_console(
-                session, keys, settings, timeout=args.timeout, search_timeout=args.search_timeout, via=via
+                session,
+                keys,
+                settings,
+                timeout=args.timeout,
+                search_timeout=args.search_timeout,
+                via=via,
+                people=people,
             )
         )
+
+
+def _people_settings(args: argparse.Namespace) -> object:
+    """The teach and study pages' settings from the flags; a bad scene or study file raises ``UserError``."""
+    from common.scene import load_scene
+    from services.people.study import load_study
+    from services.people.web import PeopleSettings
+
+    scenes = tuple(load_scene(path) for path in args.teach_scene or ())
+    study = Path(args.study) if args.study else None
+    if study is not None:
+        load_study(study)  # refused now, with what is wrong, rather than on the first participant's page
+    return PeopleSettings(scenes, Path(args.profiles) if args.profiles else None, study)
 
 
 async def _serve_console(
@@ -81,7 +107,11 @@ async def _serve_console(
     timeout: float,
     search_timeout: float,
     via: str | None,
+    people: object = None,
 ) -> int:
+    from common.scene import Scene
+    from common.world import pose_from_message
+    from services.people.web import People, PeopleSettings
     from services.views.console import SOURCE, Console, ConsoleSettings
     from services.views.link import ViewLink
     from services.views.state import ViewState
@@ -89,6 +119,15 @@ async def _serve_console(
     assert isinstance(settings, ConsoleSettings)
     state = ViewState(keys.robot, [service.name for service in load_system().required])
     view = Console(state, settings)
+
+    def live_scene() -> Scene | None:
+        world = state.world
+        if world is None or state.pose is None:
+            return None
+        return Scene(robot=pose_from_message(state.pose), objects=world.objects, bounds=world.bounds)
+
+    pages = People(people if isinstance(people, PeopleSettings) else PeopleSettings(), live_scene)
+    view.mounts.append(pages.add_routes)
     link = ViewLink(
         session, keys, SOURCE, view.deliver, timeout=timeout, search_timeout=search_timeout, via=via
     )
@@ -111,6 +150,7 @@ async def _serve_console(
             await asyncio.sleep(_STOP_POLL_S)
     finally:
         link.close()
+        await pages.close()
         await view.stop()
     return 0
 
@@ -204,6 +244,21 @@ def register(commands: Commands) -> None:
         default=DEFAULT_SEARCH_TIMEOUT_S,
         help="seconds to wait for a search's answer, which comes when the search ends "
         f"(default {DEFAULT_SEARCH_TIMEOUT_S:g})",
+    )
+    parser.add_argument(
+        "--teach-scene",
+        action="append",
+        metavar="FILE",
+        help="a scene file the teach page (/teach?profile=NAME) asks about (repeatable, taken in turn; "
+        "default: the robot's live world)",
+    )
+    parser.add_argument(
+        "--profiles",
+        metavar="DIR",
+        help="the folder of the teach page's profiles (default: $TBSNAV_PROFILES, else ./profiles)",
+    )
+    parser.add_argument(
+        "--study", metavar="FILE", help="the study the study page (/study) runs (made by `tbsnav study new`)"
     )
     add_zenoh_arguments(parser, user=load_system().service("console").user)
     parser.set_defaults(run=console, handles_stop_signals=True)

@@ -43,7 +43,7 @@ SOURCE = "console"
 COOKIE = "tbsnav_console"
 """The cookie that carries the token after the first page load (so the page's files and socket carry it)."""
 
-STATIC_FILES = {"console.css": "text/css", "console.js": "text/javascript"}
+STATIC_FILES = {"console.css": "text/css", "console.js": "text/javascript", "map.js": "text/javascript"}
 """The page's files besides index.html, and their content types."""
 
 MAX_SOCKET_MESSAGE = 256 * 1024
@@ -159,6 +159,8 @@ class Console:
         self._tasks: set[asyncio.Future[Any]] = set()
         self._runner: web.AppRunner | None = None
         self.port: int | None = None
+        self.mounts: list[Callable[[web.Application], None]] = []
+        """Further pages to add to the application (the teach and study pages), each given the app."""
 
     # -- the hand-off from the bus --
     def deliver(self, kind: str, record: Any) -> None:
@@ -247,6 +249,8 @@ class Console:
         for name in STATIC_FILES:
             app.router.add_get(f"/{name}", self._static)
         app.router.add_get("/ws", self._socket)
+        for mount in self.mounts:
+            mount(app)
         return app
 
     def _allowed_hosts(self) -> set[str] | None:

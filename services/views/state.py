@@ -26,6 +26,7 @@ __all__ = [
     "ViewState",
     "cost_map_request_of",
     "legend",
+    "world_picture",
 ]
 
 Update = dict[str, Any]
@@ -223,6 +224,14 @@ def cost_map_request_of(plan: messages.Plan, *, source: str) -> messages.CostMap
         path_relation=relation,  # type: ignore[arg-type]
         landmark=plan.path_landmark if relation is not None else None,
     )
+
+
+def world_picture(world: World) -> Update:
+    """A world as the map draws it (the live map's world update, with its legend): for the teach and
+    study pages, which draw a scene of their own with the same map code."""
+    update = _world_update(world, 0)
+    update["legend"] = legend(world)
+    return update
 
 
 def legend(world: World | None) -> list[dict[str, str]]:

@@ -11,7 +11,10 @@ the object the person meant by the reference label; ``ratings`` (optional,
 with a reference) is how acceptable the person found the relation for each
 of some objects, 0 (bad) to 1 (good), against that reference; ``robot`` (optional)
 overrides the scene's robot pose; ``scene`` is inline or a path relative to
-the data set file. The command's goal constraint must be one relation.
+the data set file; ``seconds`` (optional) is how long the person took to answer.
+The command's goal constraint must be one relation. An ``answer`` of ``null`` is a
+person's "none fits": kept (and checked) in the file, but it names no object to
+learn from, so :func:`load_examples` leaves it out.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ __all__ = [
     "example_document",
     "load_examples",
     "validate_example",
+    "validate_line",
 ]
 
 DATA_FILE = Path(__file__).with_name("data") / "relations.jsonl"
@@ -44,7 +48,10 @@ DATA_FILE = Path(__file__).with_name("data") / "relations.jsonl"
 SPLITS = ("train", "heldout")
 """The splits of a data set: examples trained on, and examples kept for measuring."""
 
-_FIELDS = {"split", "text", "answer", "reference", "ratings", "robot", "teacher", "scene"}
+_FIELDS = {"split", "text", "answer", "reference", "ratings", "robot", "teacher", "scene", "seconds"}
+
+MAX_SECONDS = 24 * 3600.0
+"""The longest answer time a line may carry (a day: anything longer is a clock's fault)."""
 
 
 class DatasetError(UserError):
@@ -98,7 +105,18 @@ def _scene(data: Any, where: str, base: Path | None) -> Scene:
 
 
 def validate_example(data: Any, where: str = "example", base: Path | None = None) -> Example:
-    """Check one decoded example and return it; a fault raises :class:`DatasetError` naming the field."""
+    """Check one decoded example and return it; a fault raises :class:`DatasetError` naming the field.
+
+    A "none fits" line (``answer`` null) is refused here: check it with :func:`validate_line`.
+    """
+    example = validate_line(data, where, base)
+    if example is None:
+        raise DatasetError(f"{where}.answer: null ('none fits') names no object to learn from")
+    return example
+
+
+def validate_line(data: Any, where: str = "example", base: Path | None = None) -> Example | None:
+    """Check one decoded line: its example, or ``None`` for a valid "none fits" line (``answer`` null)."""
     if not isinstance(data, Mapping):
         raise DatasetError(f"{where}: expected a JSON object")
     unknown = sorted(set(data) - _FIELDS)
@@ -126,7 +144,18 @@ def validate_example(data: Any, where: str = "example", base: Path | None = None
         )
     scene = _scene(data["scene"], f"{where}.scene", base)
     ids = {obj.id for obj in scene.objects}
+    seconds = data.get("seconds")
+    if seconds is not None and (
+        isinstance(seconds, bool) or not isinstance(seconds, int | float) or not 0.0 <= seconds <= MAX_SECONDS
+    ):
+        raise DatasetError(
+            f"{where}.seconds: expected a number of seconds in [0, {MAX_SECONDS:g}], got {seconds!r}"
+        )
     answer = data["answer"]
+    if answer is None:
+        if data.get("reference") is not None or data.get("ratings") is not None:
+            raise DatasetError(f"{where}.answer: a 'none fits' line (null) takes no reference or ratings")
+        return None
     if not isinstance(answer, str) or answer not in ids:
         raise DatasetError(f"{where}.answer: {answer!r} is not an object id of the scene")
     reference = data.get("reference")
@@ -176,35 +205,41 @@ def load_examples(path: str | Path) -> list[Example]:
             data = json.loads(line)
         except json.JSONDecodeError as error:
             raise DatasetError(f"{where}: not valid JSON: {error.msg} at column {error.colno}") from None
-        examples.append(validate_example(data, where, path.parent))
+        example = validate_line(data, where, path.parent)
+        if example is not None:
+            examples.append(example)
     return examples
 
 
 def example_document(
     scene: Scene,
     text: str,
-    answer: str,
+    answer: str | None,
     *,
     reference: str | None = None,
     robot: Pose | None = None,
     split: str = "train",
     teacher: str = "person",
+    seconds: float | None = None,
 ) -> dict[str, Any]:
-    """A data set line for an example, validated (the scene inline)."""
+    """A data set line for an example, validated (the scene inline); ``answer`` None is "none fits"."""
     document: dict[str, Any] = {"split": split, "text": text, "answer": answer}
+    if seconds is not None:
+        document["seconds"] = round(float(seconds), 3)
     if reference is not None:
         document["reference"] = reference
     pose = robot or scene.robot
     document["robot"] = {"x": pose.x, "y": pose.y, "yaw": pose.yaw}
     document["teacher"] = teacher
     document["scene"] = scene_to_dict(scene)
-    validate_example(document)
+    validate_line(document)
     return document
 
 
 def append_example(path: str | Path, document: Mapping[str, Any]) -> int:
-    """Append one example line to a data set file (created if needed); returns the number of examples."""
-    validate_example(document, str(path))
+    """Append one line (an example or a "none fits") to a data set file (created if needed); returns the
+    number of lines now in it."""
+    validate_line(document, str(path))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     previous = path.read_text(encoding="utf-8") if path.exists() else ""

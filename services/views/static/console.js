@@ -6,7 +6,7 @@ const STATUS_WORDS = { ok: "ok", clarify: "clarify", error: "error", timeout: "t
 const RECONNECT_MS = 1000;
 
 const view = { world: null, pose: null, grounding: null, plan: null, costmap: null, services: null,
-  vantage: null, search: null, costmapOn: false, highlight: null, client: null };
+  vantage: null, search: null, costmapOn: false, highlight: null, picked: null, client: null };
 // What the page measured: each world's stamp, arrival and redraw (wall-clock ms), for benchmarks.
 const stats = { worlds: [], draws: 0 };
 window.tbsnavStats = stats;
@@ -314,24 +314,15 @@ function draw() {
   const map = $("map");
   if (!world) return;
   $("map-empty").hidden = true;
-  const [x0, y0, x1, y1] = world.bounds;
-  const width = x1 - x0, height = y1 - y0;
-  const X = (x) => x - x0;
-  const Y = (y) => y1 - y;
-  const pts = (points) => points.map(([x, y]) => `${X(x).toFixed(2)},${Y(y).toFixed(2)}`).join(" ");
-  const unit = Math.max(width, height) / 100;
-  map.setAttribute("viewBox", `0 0 ${width} ${height}`);
+  const f = TbsMap.frame(world);  // the map code the teach and study pages draw with too
+  const { width, height, X, Y, pts, unit } = f;
+  map.setAttribute("viewBox", f.viewBox);
   const layers = [];
   const byId = new Map(world.objects.map((o) => [o.id, o]));
 
   if (view.costmapOn && view.costmap) layers.push(costmapImage(view.costmap, X, Y));
 
-  const objects = svg("g", { id: "objects" });
-  for (const o of world.objects) {
-    objects.append(svg("polygon", { class: "object", points: pts(o.polygon), fill: o.colour,
-      "fill-opacity": o.terrain ? 0.35 : 0.8, "stroke-width": unit * 0.08, "data-id": o.id }));
-  }
-  layers.push(objects);
+  layers.push(TbsMap.objects(world, f));
 
   const g = view.grounding;
   if (g) {
@@ -374,13 +365,7 @@ function draw() {
   if (view.vantage) layers.push(vantageMarks(view.vantage, X, Y, unit));
   if (view.search) layers.push(searchMarks(view.search, X, Y, pts, unit));
 
-  const labels = svg("g", { id: "labels" });
-  for (const o of world.objects) {
-    const [cx, cy] = centroid(o.polygon);
-    labels.append(svg("text", { class: "object-id", x: X(cx), y: Y(cy), "font-size": unit * 2.2,
-      "stroke-width": unit * 0.25 }, o.id));
-  }
-  layers.push(labels);
+  layers.push(TbsMap.labels(world, f));
 
   if (view.pose) layers.push(robotMark(view.pose, X, Y, unit));
   layers.push(scaleBar(width, height, unit));
@@ -388,6 +373,7 @@ function draw() {
   stats.draws += 1;
 
   const info = [`world ${world.seq} (${world.mode}), ${world.objects.length} objects`];
+  if (view.picked && byId.has(view.picked)) info.unshift(describe(view.picked).split("\n").join(" · "));
   if (view.pose) info.push(`robot at (${view.pose.x.toFixed(1)}, ${view.pose.y.toFixed(1)}), heading ${Math.round(view.pose.yaw * 180 / Math.PI)}°`);
   if (plan) info.push(`path ${plan.length_m.toFixed(1)} m to ${plan.goal}${plan.mode ? " " + plan.mode : ""}`);
   if (view.vantage) info.push(`vantage sees ${Math.round(view.vantage.visible_fraction * 100)}% of ${view.vantage.target}`);
@@ -516,6 +502,20 @@ function describe(id) {
   return lines.join("\n");
 }
 
+// A click on an object: while a question is open, a candidate's click answers it with its id; any other
+// click marks the object and names it under the map.
+function setUpClicks() {
+  TbsMap.onClick($("map"), (id) => {
+    const open = [...document.querySelectorAll(".reply.clarify .candidate")].pop();
+    const asked = open ? [...open.parentElement.querySelectorAll(".candidate")].map((b) => b.dataset.id) : [];
+    if (asked.includes(id) && open.closest(".entry") === $("history").lastElementChild) { submit(id); return; }
+    view.highlight = id;
+    view.picked = id;
+    redraw();
+  });
+}
+
 setUpChat();
 setUpTooltip();
+setUpClicks();
 connect();

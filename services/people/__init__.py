@@ -1,0 +1,1 @@
+"""Learning from people and judging with them: the console's teach and study pages, `tbsnav study`."""

@@ -163,7 +163,8 @@ def test_twenty_clicks_make_a_profile_that_retrains_from_the_page(page, workspac
         expect(page.locator("#answered")).to_have_text(str(number), timeout=PAGE_MS)
     kept = _lines(examples)
     assert len(kept) == 20
-    assert {line["answer"] for line in kept} == {"far-car"} and {line["text"].lower() for line in kept} == {FRONT}
+    assert {line["answer"] for line in kept} == {"far-car"}
+    assert {line["text"].lower() for line in kept} == {FRONT}
     assert [line["split"] for line in kept].count("train") == 10
     assert all(0 < line["seconds"] < 600 for line in kept)
     front = page.locator("#counts-body tr[data-relation='front']")
@@ -220,6 +221,17 @@ def _hand_plan(study: dict) -> tuple[dict, dict]:
     return goals, ratings
 
 
+def _recorder(bodies: list[str]):
+    """A route handler that passes the study page's requests on, keeping what the console answered."""
+
+    def handle(route, _request) -> None:
+        response = route.fetch()
+        bodies.append(response.text())
+        route.fulfill(response=response)
+
+    return handle
+
+
 def _answer(page: Page, item: str, goal: str | None, rating: dict[str, bool]) -> None:
     expect(page.locator("#command-text")).to_have_attribute("data-item", item, timeout=PAGE_MS)
     expect(page.locator("#step")).to_have_attribute("data-step", "goal")
@@ -228,12 +240,17 @@ def _answer(page: Page, item: str, goal: str | None, rating: dict[str, bool]) ->
     else:
         page.locator(f"[data-object-id='{goal}']").click()
     expect(page.locator("#step")).to_have_attribute("data-step", "rate", timeout=PAGE_MS)
-    for mode, conform in rating.items():
+    *first, last = rating
+    for mode in first:
         box = page.locator(f".rating[data-mode='{mode}']")
-        box.get_by_role("button", name="Conform" if conform else "Not conform", exact=True).click()
-        expect(box.locator(f"button[data-conform='{str(conform).lower()}']")).to_have_attribute(
+        box.get_by_role("button", name="Conform" if rating[mode] else "Not conform", exact=True).click()
+        expect(box.locator(f"button[data-conform='{str(rating[mode]).lower()}']")).to_have_attribute(
             "aria-pressed", "true", timeout=PAGE_MS
         )
+    box = page.locator(f".rating[data-mode='{last}']")
+    box.get_by_role("button", name="Conform" if rating[last] else "Not conform", exact=True).click()
+    # The last rating done, the page goes on to the next command (or says it is all done).
+    expect(page.locator("#command-text")).not_to_have_attribute("data-item", item, timeout=PAGE_MS)
 
 
 def test_three_participants_give_the_report_a_hand_count_predicts(browser, workspace):
@@ -241,16 +258,13 @@ def test_three_participants_give_the_report_a_hand_count_predicts(browser, works
     study = json.loads(study_path.read_text())
     goals, ratings = _hand_plan(study)
     items = [item["id"] for item in study["commands"]]
-    seen: dict[str, list] = {pid: [] for pid in goals}
+    seen: dict[str, list[str]] = {pid: [] for pid in goals}
     pages = {}
     devices = []
     for pid in goals:
         devices.append(device(browser))
         pages[pid] = next(devices[-1])
-        pages[pid].on(
-            "response",
-            lambda response, pid=pid: seen[pid].append(response) if "/study/" in response.url else None,
-        )
+        pages[pid].route("**/study/*", _recorder(seen[pid]))
     try:
         for pid, page in pages.items():
             page.goto(f"{workspace['url']}/study")
@@ -271,7 +285,7 @@ def test_three_participants_give_the_report_a_hand_count_predicts(browser, works
                 _answer(page, item, goals[pid][item], ratings[pid][item])
             expect(page.locator("#step")).to_have_attribute("data-step", "done", timeout=PAGE_MS)
             # Nothing the page was sent ever carried the model's answer.
-            bodies = [response.text() for response in seen[pid]]
+            bodies = seen[pid]
             assert bodies and not any('"model"' in body or '"goal": "' in body for body in bodies)
             assert page.locator("[data-mark]:not([data-mark='yours'])").count() == 0
 

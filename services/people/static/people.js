@@ -198,6 +198,7 @@ function showStudy(state) {
   if (!item) {
     study.current = null;
     $("command-text").textContent = "";
+    $("command-text").dataset.item = "";
     $("step").textContent = "Thank you: every command is answered. You may close this page.";
     $("step").dataset.step = "done";
     $("none-fits").hidden = true;

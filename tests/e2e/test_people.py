@@ -121,8 +121,11 @@ def _click_blank(page: Page) -> None:
     page.mouse.click(box["x"] + 3, box["y"] + 3)
 
 
-def test_the_live_map_draws_every_object_as_a_clickable_element_with_its_id(page, system):
-    console = start_view("console", ["--port", "0", *bus_flags(system.endpoint, system.robot)])
+def test_the_live_map_draws_every_object_as_a_clickable_element_with_its_id(page, system, tmp_path):
+    profiles = tmp_path / "profiles"
+    console = start_view(
+        "console", ["--port", "0", "--profiles", str(profiles), *bus_flags(system.endpoint, system.robot)]
+    )
     try:
         page.goto(console.url)
         expect(gateway_chip(page)).to_have_class(re.compile(r"\balive\b"), timeout=REPLY_MS)
@@ -141,6 +144,15 @@ def test_the_live_map_draws_every_object_as_a_clickable_element_with_its_id(page
         expect(answer.locator(".said")).to_have_text(chosen)
         expect(answer.locator(".reply")).to_have_class(re.compile(r"\bok\b"), timeout=REPLY_MS)
         expect(answer.locator(".message")).to_contain_text(f"object {chosen}")
+        # Without a scene file, the teach page asks about the robot's live world, drawn the same way.
+        page.goto(console.url.rstrip("/") + "/teach?profile=bob")
+        expect(page.locator("#prompt")).to_have_text(re.compile(r"^Click the "), timeout=PAGE_MS)
+        expect(page.locator("#objects [data-object-id]")).to_have_count(len(ids))
+        page.locator("[data-object-id='14']").click()
+        expect(page.locator("#answered")).to_have_text("1", timeout=PAGE_MS)
+        (line,) = _lines(profiles / "bob" / "examples.jsonl")
+        assert line["answer"] == "14" and len(line["scene"]["objects"]) == len(ids)
+        assert set(line["robot"]) == {"x", "y", "yaw"}  # where the robot is now
     finally:
         code, printed = console.stop()
     assert code == 0, printed

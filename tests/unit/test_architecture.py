@@ -148,6 +148,18 @@ def test_the_views_import_no_service_and_their_state_and_page_server_no_bus():
     assert all("common.foxglove" in imports()[module] for module in both)
 
 
+def test_the_people_pages_are_cores_that_only_the_console_command_mounts():
+    """The teach and study pages (services/people) use grounding's learning like an offline command; they
+    know neither Zenoh nor the bus, and the views reach them only from `tbsnav console`, which mounts them."""
+    people = [m for m in imports() if within(m, "services.people")]
+    assert {"services.people.teach", "services.people.study", "services.people.web"} <= set(people)
+    assert all(is_core(m) for m in people)
+    assert offenders(people, lambda _m, name: within(name, "zenoh") or within(name, "common.bus")) == []
+    views = [m for m in imports() if within(m, "services.views")]
+    mounting = {m for m in views if any(within(name, "services.people") for name in imports()[m])}
+    assert mounting == {"services.views.cli"}
+
+
 def test_only_the_pipeline_and_the_executive_join_grounding_and_planning():
     def joins(module: str) -> bool:
         reached = {service_of(name) for name in imports()[module]}

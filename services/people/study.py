@@ -564,4 +564,4 @@ def format_report(result: Mapping[str, Any]) -> str:
         )
     for problem in result["problems"]:
         lines.append(f"left out: {problem}")
-    return "\n".join(lines)
+    return "\n".join(line.rstrip() for line in lines)

@@ -97,7 +97,8 @@ async function answerTeach(id) {
   try {
     const seconds = (performance.now() - teach.shownAt) / 1000;
     const kept = await call("/teach/answer", { profile: teach.profile, token: teach.prompt.token, answer: id, seconds });
-    say(`kept (${id === null ? "none fits" : "object " + id}, ${kept.split}); ${kept.kept} answers in your profile`, "ok");
+    const answers = kept.kept === 1 ? "1 answer" : `${kept.kept} answers`;
+    say(`kept (${id === null ? "none fits" : "object " + id}, ${kept.split}); ${answers} in your profile`, "ok");
     $("answered").textContent = String(kept.kept);
     showCounts(kept.counts, kept.enough);
     await nextPrompt();
@@ -117,6 +118,7 @@ function showTraining(training) {
   const table = $("comparison-body");
   table.replaceChildren();
   const c = training.comparison;
+  $("comparison").hidden = !c;
   if (!c) return;
   for (const [relation, row] of Object.entries(c.relations)) {
     const tr = el("tr", { "data-relation": relation });

@@ -284,6 +284,9 @@ class Console:
         if request.path == "/ws" and origin is not None and origin != f"{request.scheme}://{request.host}":
             return web.Response(status=403, text=f"a page from {origin} may not use this console\n")
         response = await handler(request)
+        if self.settings.token and request.query.get("token") and isinstance(response, web.Response):
+            # Any page opened with the token (/teach?token=…, /study?token=…) keeps it for its requests.
+            response.set_cookie(COOKIE, self.settings.token, httponly=True, samesite="Strict")
         response.headers["Cache-Control"] = "no-store"
         response.headers["X-Content-Type-Options"] = "nosniff"
         response.headers["Referrer-Policy"] = "no-referrer"

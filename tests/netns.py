@@ -108,7 +108,7 @@ class HostProcess:
 
 
 class Chat:
-    """``tbsnav chat --json`` in a host: one command in, its reply (a dict) out."""
+    """``tbsnav chat --stdin`` in a host: one command in, its reply (a dict) out."""
 
     def __init__(self, process: HostProcess) -> None:
         self._host = process
@@ -248,8 +248,8 @@ class TwoHosts:
         return Probe(started)
 
     def chat(self, host: str, robot: str, *flags: str) -> Chat:
-        """A ``tbsnav chat --json`` client in ``host``, of its local router."""
-        return Chat(self.start(host, "chat", ["chat", "--json", "--robot", robot, *flags], stdin=True))
+        """A ``tbsnav chat --stdin`` client in ``host``, of its local router."""
+        return Chat(self.start(host, "chat", ["chat", "--stdin", "--robot", robot, *flags], stdin=True))
 
     def cut(self) -> None:
         """Take the link down (both ends lose carrier, as when a cable is pulled)."""

@@ -94,6 +94,7 @@ def add_zenoh_arguments(
         group.add_argument(
             "--user",
             default=user,
+            metavar="NAME",
             help="who to log in as with --secure" + (f" (default {user})" if user else ""),
         )
     group.add_argument(

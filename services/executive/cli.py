@@ -84,7 +84,9 @@ def register(commands: Commands) -> None:
     )
     add_command_arguments(search, "search for the person behind the building")
     add_planner_arguments(search)
-    search.add_argument("--seed", type=int, default=0, help="seed of the sensing noise (default: 0)")
+    search.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="seed of the sensing noise (default: 0)"
+    )
     search.add_argument(
         "--max-steps",
         type=int,

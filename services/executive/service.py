@@ -136,12 +136,14 @@ class ExecutiveService(Service):
             "--speed",
             type=float,
             default=DEFAULT_SPEED_MPS,
-            help=f"drive speed during a search, m/s (default {DEFAULT_SPEED_MPS:g})",
+            metavar="X",
+            help=f"drive speed during a search, metres per second (default {DEFAULT_SPEED_MPS:g})",
         )
         parser.add_argument(
             "--max-steps",
             type=int,
             default=SearchConfig.max_steps,
+            metavar="N",
             help=f"most legs a search drives (default {SearchConfig.max_steps})",
         )
 

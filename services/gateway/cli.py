@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 
 
 def chat(args: argparse.Namespace) -> int:
-    """``tbsnav chat``: interactive, or ``--send TEXT`` (repeatable) or ``--json`` (lines of standard input)
+    """``tbsnav chat``: interactive, or ``--send TEXT`` (repeatable) or ``--stdin`` (lines of standard input)
     printing each reply as one JSON line."""
     from services.gateway.chat import ChatClient, ChatSession, reply_json
 
@@ -49,7 +49,7 @@ def chat(args: argparse.Namespace) -> int:
                 print(reply_json(reply), flush=True)
             answered = all(client.answered(reply) for reply in replies)
             return 0 if answered else 1
-        if args.json:
+        if args.stdin:
             for line in sys.stdin:
                 if line.strip():
                     print(reply_json(client.send(line.strip())), flush=True)
@@ -83,21 +83,22 @@ def register(commands: Commands) -> None:
     parser = commands.add(
         "chat",
         description="Chat with the robot through the gateway. Interactive with line editing and history; "
-        "--send TEXT (repeatable) prints each reply as one JSON line instead.",
+        "--send TEXT (repeatable) or --stdin (one command per line of standard input) prints each reply as "
+        "one JSON line instead.",
     )
     add_zenoh_arguments(parser, user=load_system().service("chat").user)
     parser.add_argument(
         "--send", action="append", metavar="TEXT", help="send TEXT and print the reply as JSON"
     )
     parser.add_argument(
-        "--json",
+        "--stdin",
         action="store_true",
         help="read commands from standard input, one per line, and print each reply as one JSON line",
     )
     parser.add_argument(
-        "--client", help="client id (default: chat-<random>); the same id continues a dialogue"
+        "--client", metavar="ID", help="client id (default: chat-<random>); the same id continues a dialogue"
     )
     parser.add_argument(
-        "--timeout", type=float, default=10.0, help="seconds to wait for each reply (default 10)"
+        "--timeout", type=float, default=10.0, metavar="S", help="seconds to wait for each reply (default 10)"
     )
     parser.set_defaults(run=chat)

@@ -57,18 +57,21 @@ class GatewayService(Service):
             "--deadline",
             type=float,
             default=defaults.deadline_s,
+            metavar="S",
             help=f"seconds before a command gets a timeout reply (default {defaults.deadline_s:g})",
         )
         parser.add_argument(
             "--search-deadline",
             type=float,
             default=defaults.search_deadline_s,
+            metavar="S",
             help=f"seconds before a search gets a timeout reply (default {defaults.search_deadline_s:g})",
         )
         parser.add_argument(
             "--clarify-ratio",
             type=float,
             default=defaults.clarify_ratio,
+            metavar="X",
             help="ask which object is meant when the second goal has at least this fraction of the "
             f"first's probability (default {defaults.clarify_ratio:g}; above 1 never asks)",
         )
@@ -76,11 +79,14 @@ class GatewayService(Service):
             "--candidates",
             type=int,
             default=defaults.candidates,
+            metavar="N",
             help=f"objects listed in clarify and ok replies (default {defaults.candidates})",
         )
         # For tests only: hold each Grounding this long before handling it, so that its Plan wins the
         # race to the gateway (the order Zenoh does not guarantee across publishers).
-        parser.add_argument("--debug-delay-grounding", type=float, default=0.0, help=argparse.SUPPRESS)
+        parser.add_argument(
+            "--debug-delay-grounding", type=float, default=0.0, metavar="S", help=argparse.SUPPRESS
+        )
 
     @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:

@@ -26,15 +26,20 @@ def add_grounding_arguments(parser: argparse.ArgumentParser) -> None:
         "--composition",
         choices=COMPOSITIONS,
         help="how and/or/not combine: graded (default: how acceptable each relation is, combined as "
-        "probabilities) or paper (Eq. 3 and Algorithm 2 as printed, each node normalised to sum 1)",
+        "probabilities) or paper (the paper's own rule: each part normalised over the objects first)",
     )
     parser.add_argument(
-        "--no-path-cost", action="store_true", help="leave the path-cost factor out of the joint"
+        "--no-path-cost",
+        action="store_true",
+        help="choose the goal by what the words say only, without weighing how costly the way to each "
+        "candidate is",
     )
     parser.add_argument(
         "--alpha",
         type=float,
-        help=f"weight α of the path-cost factor (default {GroundingSettings.alpha})",
+        metavar="X",
+        help="how much a candidate's path cost counts against it, 0 (not at all) and up "
+        f"(default {GroundingSettings.alpha})",
     )
 
 

@@ -138,7 +138,9 @@ def add_sensor_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the flags of simulated sensing (shared by ``tbsnav perceive`` and the perception service)."""
     group = parser.add_argument_group("simulated sensing (with --sensed)")
     group.add_argument("--sensed", action="store_true", help="simulate LADAR sensing instead of the oracle")
-    group.add_argument("--seed", type=int, default=0, help="seed of the sensing noise (default: 0)")
+    group.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="seed of the sensing noise (default: 0)"
+    )
     group.add_argument("--sensor-config", metavar="FILE", help="a tbsnav.sensor/1 JSON file of settings")
     group.add_argument("--confusion", metavar="FILE", help="a tbsnav.confusion/1 file for the classifier")
     group.add_argument("--beams", type=int, metavar="N", help=f"LADAR beams (default: {LidarConfig.beams})")

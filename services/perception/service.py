@@ -47,7 +47,7 @@ class PerceptionService(Service):
     ) -> None:
         super().__init__(session, keys)
         if not (0 <= rate_hz <= MAX_RATE_HZ):
-            raise ValueError(f"--rate: expected 0..{MAX_RATE_HZ:g} Hz, got {rate_hz:g}")
+            raise ValueError(f"--publish-rate: expected 0..{MAX_RATE_HZ:g} Hz, got {rate_hz:g}")
         if not (0 < drive_period_s <= MAX_DRIVE_PERIOD_S):
             raise ValueError(
                 f"--drive-period: expected a number in (0, {MAX_DRIVE_PERIOD_S:g}] s, got {drive_period_s:g}"
@@ -62,7 +62,8 @@ class PerceptionService(Service):
         """The scene and sensing flags, the republish rate and the drive time step."""
         add_perception_arguments(parser)
         parser.add_argument(
-            "--rate",
+            "--publish-rate",
+            dest="rate",
             type=float,
             default=DEFAULT_RATE_HZ,
             metavar="HZ",

@@ -174,5 +174,7 @@ def register(commands: Commands) -> None:
         help="print one JSON object: what ground --json prints, plus the path (waypoints, length, cost) "
         "and, for observe, the view (vantage pose, target, visible fraction, why)",
     )
-    plan.add_argument("--png", metavar="OUT.png", type=Path, help="draw scene, cost map, goals and path")
+    plan.add_argument(
+        "--png", metavar="FILE", type=Path, help="draw the scene, cost map, goals and path into FILE (PNG)"
+    )
     plan.set_defaults(run=_run_plan)

@@ -282,7 +282,11 @@ def register(commands: Commands) -> None:
         "--set", metavar="FILE", default=str(JUDGED_SET), help="judged set (default: shipped)"
     )
     parser.add_argument(
-        "--scale", type=float, default=1.0, help="multiply every scene by this factor first (default 1)"
+        "--scale",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="multiply every scene by this factor first (default 1)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object: every case's outcome")
     add_grounding_arguments(parser)

@@ -22,12 +22,14 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
         "--resolution",
         type=float,
         default=DEFAULT_RESOLUTION_M,
+        metavar="M",
         help=f"grid cell in metres (default {DEFAULT_RESOLUTION_M:g})",
     )
     parser.add_argument(
         "--radius",
         type=float,
         default=DEFAULT_ROBOT_RADIUS_M,
+        metavar="M",
         help=f"clearance from obstacles in metres (default {DEFAULT_ROBOT_RADIUS_M:g})",
     )
 

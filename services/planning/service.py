@@ -67,7 +67,9 @@ class PlanningService(Service):
         """Grid resolution, robot radius, the observe standoff and the weights file."""
         add_planner_arguments(parser)
         add_view_arguments(parser)
-        parser.add_argument("--weights", type=Path, help="term weights file (default: the shipped one)")
+        parser.add_argument(
+            "--weights", type=Path, metavar="FILE", help="term weights file (default: the shipped one)"
+        )
 
     @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from collections.abc import Iterator
@@ -13,7 +14,15 @@ from typing import TYPE_CHECKING
 from common import stopping
 from common.errors import UserError
 from common.keys import check_key_expression, validate_robot_id
-from services.recorder.reading import Damage, RecordedSample, RecordingError, format_info, info, read_samples
+from services.recorder.reading import (
+    Damage,
+    RecordedSample,
+    RecordingError,
+    format_info,
+    info,
+    info_document,
+    read_samples,
+)
 from services.recorder.repair import RepairReport, repair
 from services.recorder.replay import MonotonicClock, replay, retarget
 from services.recorder.writer import SampleKind
@@ -154,10 +163,11 @@ def run_replay(args: argparse.Namespace) -> int:
 
 
 def run_info(args: argparse.Namespace) -> int:
-    """Print what the recording holds."""
+    """Print what the recording holds; exit 1 when a file of it is cut short or damaged (scripts tell)."""
     with _plain_errors(args.file):
-        print(format_info(info(args.file)))
-    return 0
+        described = info(args.file)
+    print(json.dumps(info_document(described)) if args.json else format_info(described))
+    return 1 if described.damage else 0
 
 
 def _repaired_name(path: Path) -> Path:
@@ -179,7 +189,7 @@ def run_repair(args: argparse.Namespace) -> int:
     """Rewrite the readable part of a file cut short as a whole file (beside it, or in its place)."""
     source = Path(args.file)
     if args.in_place and args.output is not None:
-        raise UserError("give either -o OUT or --in-place, not both")
+        raise UserError("give either -o FILE or --in-place, not both")
     if not source.is_file():
         raise UserError(f"no file {source}")
     if args.in_place:  # written beside it, then renamed over it: never a half-written FILE
@@ -196,19 +206,33 @@ def run_repair(args: argparse.Namespace) -> int:
 
 def run_export(args: argparse.Namespace) -> int:
     """Write the Foxglove copy and say what went into it."""
-    from services.recorder.export import export_foxglove
+    from services.recorder.export import LAYOUT_ATTACHMENT, export_foxglove
 
     keys = _keys(args.keys)
+    out = Path(args.output) if args.output else _exported_name(Path(args.file))
     with _plain_errors(args.file):
-        if Path(args.out).exists() and not args.force:
-            raise FileExistsError(None, None, args.out)
-        report = export_foxglove(args.file, args.out, keys=keys, overwrite=args.force)
+        for target in (out, Path(args.layout) if args.layout else None):
+            if target is not None and target.exists() and not args.force:
+                raise FileExistsError(None, None, str(target))
+        report = export_foxglove(args.file, out, keys=keys, overwrite=args.force)
+        if args.layout:
+            Path(args.layout).write_text(report.layout, encoding="utf-8")
     written = ", ".join(f"{topic} {count:,}" for topic, count in sorted(report.written.items())) or "nothing"
     skipped = ", ".join(f"{why} {count:,}" for why, count in sorted(report.skipped.items())) or "nothing"
-    print(f"tbsnav recording export: read {report.samples:,} samples into {args.out}")
+    print(f"tbsnav recording export: read {report.samples:,} samples into {out}")
     print(f"  written: {written}")
     print(f"  left out: {skipped}")
+    if args.layout:
+        print(f"  layout: {args.layout} (in Foxglove: Layouts → Import from file…)")
+    else:
+        print(
+            f"  layout: inside {out} as the attachment {LAYOUT_ATTACHMENT}; --layout FILE writes it as a file"
+        )
     return 0
+
+
+def _exported_name(path: Path) -> Path:
+    return path.with_name(f"{path.stem}.foxglove{path.suffix or '.mcap'}")
 
 
 def register(commands: Commands) -> None:
@@ -248,11 +272,18 @@ def register(commands: Commands) -> None:
     shown = actions.add_parser(
         "info",
         help="what a recording holds: channels, counts, time span, schemas, flagged channels, damage",
-        description="Print what a recording holds, as `mcap info` does: its files, messages, time span, "
-        "each channel (key, kind, count, rate, schema, flag), schemas, metadata, and where a file cut "
-        "short stops being readable.",
+        description="Print what a recording holds, as `mcap info` does: its files, messages, when it "
+        "starts and ends (date and time, UTC), each channel (key, kind, count, the span its messages "
+        "cover and their rate over it, schema, flag), schemas, metadata, and where a file cut short "
+        "stops being readable. Exits 1 when a file is cut short or damaged (`tbsnav recording repair` "
+        "mends it), 0 when it is whole.",
     )
     shown.add_argument("file", metavar="FILE")
+    shown.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object: the same facts, times as epoch nanoseconds (start_ns, end_ns) too",
+    )
     shown.set_defaults(run=run_info)
 
     mended = actions.add_parser(
@@ -263,21 +294,31 @@ def register(commands: Commands) -> None:
     )
     mended.add_argument("file", metavar="FILE")
     mended.add_argument(
-        "-o", "--output", metavar="OUT", help="where to write it (default NAME.repaired.mcap)"
+        "-o", "--output", metavar="FILE", help="where to write it (default NAME.repaired.mcap)"
     )
-    mended.add_argument("--in-place", action="store_true", help="replace FILE by its repaired copy")
-    mended.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    mended.add_argument("--in-place", action="store_true", help="replace the recording by its repaired copy")
+    mended.add_argument("--force", action="store_true", help="overwrite the file written if it exists")
     mended.set_defaults(run=run_repair)
 
     exported = actions.add_parser(
         "export",
         help="a copy in Foxglove's own message types: the world, groundings, plans, the robot, cost maps",
         description="Write a copy of a recording that Foxglove draws as it is: objects with their labels, "
-        "the goal distribution as colour, planned paths, the robot's pose and frame, cost maps as grids; "
-        "with a layout to import.",
+        "the goal distribution as colour, planned paths, the robot's pose and frame, cost maps as grids. "
+        "Open the copy in Foxglove or Lichtblick (Open local file). The copy carries a layout (one 3D "
+        "panel from above, every exported topic shown) as its attachment "
+        "tbsnav-foxglove-layout.json; --layout FILE also writes it as a file, which Foxglove imports "
+        "with Layouts → Import from file.",
     )
     exported.add_argument("file", metavar="FILE")
-    exported.add_argument("out", metavar="OUT", help="the Foxglove MCAP file to write")
+    exported.add_argument(
+        "-o", "--output", metavar="FILE", help="the Foxglove MCAP file to write (default NAME.foxglove.mcap)"
+    )
+    exported.add_argument(
+        "--layout",
+        metavar="FILE",
+        help="also write the Foxglove layout to FILE (JSON), to import in Foxglove",
+    )
     _add_keys(exported, "export")
-    exported.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    exported.add_argument("--force", action="store_true", help="overwrite the files written if they exist")
     exported.set_defaults(run=run_export)

@@ -6,6 +6,7 @@ import io
 import struct
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Any
 
@@ -44,6 +45,7 @@ __all__ = [
     "TopicInfo",
     "format_info",
     "info",
+    "info_document",
     "key_filter",
     "read_samples",
     "recording_files",
@@ -477,7 +479,54 @@ def info(source: Source) -> RecordingInfo:
 
 
 def _stamp(ns: int) -> str:
-    return f"{ns // 10**9}.{ns % 10**9:09d}"
+    """A log time as a person reads it: the date and time in UTC, to the microsecond."""
+    moment = datetime.fromtimestamp(ns // 10**9, tz=UTC).replace(microsecond=ns % 10**9 // 1000)
+    return moment.strftime("%Y-%m-%d %H:%M:%S.%f UTC")
+
+
+def _rate(channel: TopicInfo) -> str:
+    """How often a channel's messages came, over the span from its first to its last (none for one)."""
+    span = (channel.last_ns or 0) - (channel.first_ns or 0)
+    if channel.count < 2 or span <= 0:
+        return ""
+    return f" over {_seconds(span)} ({(channel.count - 1) / (span / 1e9):.2f} Hz)"
+
+
+def info_document(recording: RecordingInfo) -> dict[str, Any]:
+    """What ``tbsnav recording info --json`` prints: the facts of :func:`format_info`, times in epoch ns."""
+    return {
+        "files": recording.files,
+        "library": recording.library,
+        "profile": recording.profile,
+        "messages": recording.message_count,
+        "start_ns": recording.start_ns,
+        "end_ns": recording.end_ns,
+        "start": None if recording.start_ns is None else _stamp(recording.start_ns),
+        "end": None if recording.end_ns is None else _stamp(recording.end_ns),
+        "duration_s": recording.duration_ns / 1e9,
+        "chunks": recording.chunks,
+        "channels": [
+            {
+                "topic": c.topic,
+                "kind": str(c.kind),
+                "count": c.count,
+                "first_ns": c.first_ns,
+                "last_ns": c.last_ns,
+                "schema": c.schema,
+                "message_encoding": c.message_encoding,
+                "flag": c.flag,
+                "flag_detail": c.flag_detail or None,
+            }
+            for c in recording.channels
+        ],
+        "schemas": sorted(recording.schemas),
+        "attachments": recording.attachments,
+        "metadata": [{"name": name, "values": values} for name, values in recording.metadata],
+        "damage": {
+            file: {"reason": d.reason, "offset": d.offset, "size": d.size, "lost_bytes": d.lost_bytes}
+            for file, d in recording.damage.items()
+        },
+    }
 
 
 def _seconds(ns: int) -> str:
@@ -499,10 +548,7 @@ def format_info(recording: RecordingInfo) -> str:
     lines.append(f"channels:    {len(recording.channels)}")
     width = max((len(c.topic) for c in recording.channels), default=0)
     for channel in recording.channels:
-        rate = ""
-        span = (channel.last_ns or 0) - (channel.first_ns or 0)
-        if channel.count > 1 and span > 0:
-            rate = f" ({(channel.count - 1) / (span / 1e9):.2f} Hz)"
+        rate = _rate(channel)
         what = f"{channel.schema} [{channel.schema_encoding}]" if channel.schema else "no schema"
         kind = "" if channel.kind == SampleKind.PUT else str(channel.kind)
         flag = f"  FLAGGED {channel.flag}: {channel.flag_detail}" if channel.flag else ""
@@ -515,6 +561,8 @@ def format_info(recording: RecordingInfo) -> str:
         lines.append(f"  {name}")
     lines.append(f"flagged:     {len(recording.flagged)}")
     lines.append(f"attachments: {len(recording.attachments)}")
+    for name in recording.attachments:
+        lines.append(f"  {name}")
     lines.append(f"metadata:    {len(recording.metadata)}")
     for name, values in recording.metadata:
         shown = ", ".join(f"{k}={v}" for k, v in sorted(values.items()))

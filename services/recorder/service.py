@@ -58,7 +58,7 @@ class RecorderService(Service):
             "-o",
             "--output",
             default=".",
-            metavar="PATH",
+            metavar="FILE",
             help="the recording's file, or a folder in which to make one named after the start time, "
             "e.g. tbsnav-20250301-142503.mcap (default: the current folder); an existing file is never "
             "overwritten",

@@ -110,7 +110,7 @@ def demo(args: argparse.Namespace) -> int:
             replies, surprises = run_script(client.send, output=output)
             if replies and not stop.is_set():
                 last = replies[-1]
-                picture = draw_answer_png(client.world(), client.pose(), last, Path(args.out))
+                picture = draw_answer_png(client.world(), client.pose(), last, Path(args.png))
                 output(f"\nPicture of the last answer: {picture}")
                 if last.path is not None:
                     points = " → ".join(f"({x:.1f}, {y:.1f})" for x, y in last.path.waypoints)
@@ -138,6 +138,9 @@ def register(commands: Commands) -> None:
     )
     add_launch_arguments(parser, listen_default="a free port of 127.0.0.1")
     parser.add_argument(
-        "--out", default="out/demo.png", help="the picture of the last answer (default out/demo.png)"
+        "--png",
+        default="out/demo.png",
+        metavar="FILE",
+        help="draw the last answer into FILE (default out/demo.png)",
     )
     parser.set_defaults(run=demo)

@@ -100,6 +100,13 @@ def register(commands: Commands) -> None:
         "host's services: the CA certificate, its identities' certificates and keys, the passwords it uses",
     )
     share.add_argument("--profile", choices=HOSTS, required=True, help="the host the share is for")
-    share.add_argument("source", metavar="SOURCE", help="the folder make-certs wrote")
-    share.add_argument("target", metavar="TARGET", help="a new folder: give it to that host's --secure")
+    share.add_argument("source", metavar="DIR", help="the folder make-certs wrote")
+    share.add_argument(
+        "-o",
+        "--output",
+        dest="target",
+        metavar="DIR",
+        required=True,
+        help="a new folder: give it to that host's --secure",
+    )
     share.set_defaults(run=_share)

@@ -203,12 +203,7 @@ class Launcher:
 
     # -- readiness --
     def _router_reachable(self) -> bool:
-        host, port = _host_port(self.endpoint)
-        try:
-            with socket.create_connection((host, port), timeout=0.2):
-                return True
-        except OSError:
-            return False
+        return endpoint_listening(self.endpoint)
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         try:
@@ -260,10 +255,7 @@ class Launcher:
         self._stopping = False
         if self.start_router:
             if self._router_reachable():
-                raise LaunchError(
-                    f"something already listens on {self.endpoint}; join it with -e {self.endpoint}, "
-                    "or listen elsewhere with -l"
-                )
+                raise LaunchError(taken_endpoint_message(self.endpoint))
             router = self._spawn("router")
             self._wait_until_ready(router)
             listening = self.listen or self.endpoint
@@ -386,6 +378,26 @@ def _exit_words(code: int | None) -> str:
     return str(code)
 
 
+def endpoint_listening(endpoint: str) -> bool:
+    """Whether something accepts TCP connections at ``endpoint`` (``tcp/HOST:PORT``)."""
+    host, port = _host_port(endpoint)
+    try:
+        with socket.create_connection((host, port), timeout=0.2):
+            return True
+    except OSError:
+        return False
+
+
+def taken_endpoint_message(endpoint: str) -> str:
+    """Why ``tbsnav up`` will not start a router on ``endpoint``, and the two ways on, with example values."""
+    _, port = _host_port(endpoint)
+    elsewhere = f"{endpoint.rpartition(':')[0]}:{port + 1 if port < 65535 else port - 1}"
+    return (
+        f"something already listens on {endpoint} (another tbsnav up?); join it with -e {endpoint}, "
+        f"or listen elsewhere, e.g. -l {elsewhere}"
+    )
+
+
 def _host_port(endpoint: str) -> tuple[str, int]:
     protocol, _, address = endpoint.partition("/")
     host, _, port = address.rpartition(":")
@@ -440,10 +452,19 @@ def add_launch_arguments(parser: argparse.ArgumentParser, listen_default: str = 
         metavar="ENDPOINT",
         help="join the router already listening on ENDPOINT instead of starting one",
     )
-    parser.add_argument("--robot", default=DEFAULT_ROBOT, help=f"robot id (default {DEFAULT_ROBOT})")
-    parser.add_argument("--scene", help="scene file for perception (default: the embedded default scene)")
     parser.add_argument(
-        "--sensed", action="store_true", help="perceive by simulated LADAR instead of the oracle"
+        "--robot",
+        default=DEFAULT_ROBOT,
+        metavar="ID",
+        help=f"robot id in key expressions (default {DEFAULT_ROBOT})",
+    )
+    parser.add_argument(
+        "--scene", metavar="FILE", help="scene file for perception (default: the embedded default scene)"
+    )
+    parser.add_argument(
+        "--sensed",
+        action="store_true",
+        help="perceive by a simulated LADAR scan instead of reading the scene as it is",
     )
     parser.add_argument(
         "--with",
@@ -453,7 +474,9 @@ def add_launch_arguments(parser: argparse.ArgumentParser, listen_default: str = 
         metavar="SERVICE=FLAG",
         help="pass FLAG to SERVICE, e.g. --with gateway=--deadline=2 (repeatable)",
     )
-    parser.add_argument("--log-dir", default="out/logs", help="where each process logs (default out/logs)")
+    parser.add_argument(
+        "--log-dir", default="out/logs", metavar="DIR", help="where each process logs (default out/logs)"
+    )
     parser.set_defaults(handles_stop_signals=True)
 
 
@@ -483,6 +506,10 @@ def up(args: argparse.Namespace) -> int:
         # This robot's keys; a folder, so that a restarted recorder starts a file of its own.
         recording = ["-o", str(args.record), "--keys", Keys(args.robot).everything]
         service_args["recorder"] = [*recording, *service_args.get("recorder", [])]
+    if where.start_router and endpoint_listening(where.endpoint):
+        # Refused before anything is written: the running system's logs (up.log among them) stay its own.
+        print(f"tbsnav up: {taken_endpoint_message(where.endpoint)}", file=sys.stderr)
+        return 1
     output = Output(log_dir / "up.log")
     launcher = Launcher(
         endpoint=where.endpoint,

@@ -182,13 +182,19 @@ def register(commands: Commands) -> None:
     parser.add_argument(
         "--host",
         default="127.0.0.1",
+        metavar="HOST",
         help="address to listen on (default 127.0.0.1: this machine only; any other needs --token)",
     )
     parser.add_argument(
-        "--port", type=_port, default=8080, help="port to listen on (default 8080; 0: any free)"
+        "--port",
+        type=_port,
+        default=8080,
+        metavar="PORT",
+        help="port to listen on (default 8080; 0: any free)",
     )
     parser.add_argument(
         "--token",
+        metavar="TOKEN",
         help=f"a secret the page's address must carry (?token=...); required off loopback "
         f"(default: ${TOKEN_VARIABLE})",
     )
@@ -196,12 +202,14 @@ def register(commands: Commands) -> None:
         "--timeout",
         type=float,
         default=10.0,
+        metavar="S",
         help="seconds to wait for each reply of the gateway (default 10)",
     )
     parser.add_argument(
         "--search-timeout",
         type=float,
         default=DEFAULT_SEARCH_TIMEOUT_S,
+        metavar="S",
         help="seconds to wait for a search's answer, which comes when the search ends "
         f"(default {DEFAULT_SEARCH_TIMEOUT_S:g})",
     )
@@ -214,9 +222,15 @@ def register(commands: Commands) -> None:
         "world, the pose, the goal distribution, the path and the cost map, and the gateway's command as a "
         "service to call from the app. A client of the system, like the console.",
     )
-    bridge.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     bridge.add_argument(
-        "--port", type=_port, default=8765, help="port to listen on (default 8765; 0: any free)"
+        "--host", default="127.0.0.1", metavar="HOST", help="address to listen on (default 127.0.0.1)"
+    )
+    bridge.add_argument(
+        "--port",
+        type=_port,
+        default=8765,
+        metavar="PORT",
+        help="port to listen on (default 8765; 0: any free)",
     )
     bridge.add_argument(
         "--command-service",

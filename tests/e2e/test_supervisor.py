@@ -464,3 +464,22 @@ def test_without_a_router_clients_say_so_in_one_plain_line(command):
         f"tbsnav {command[0]}: no router at {endpoint}: start the system with `tbsnav up`"
     ], result.stderr
     assert ".rs" not in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_second_up_on_a_taken_port_refuses_and_touches_nothing_of_the_running_one(tmp_path):
+    # What holds the port needs not be a router: a second `tbsnav up` must refuse before writing anything.
+    with socket.socket() as holder:
+        holder.bind(("127.0.0.1", 0))
+        holder.listen()
+        port = holder.getsockname()[1]
+        logs = tmp_path / "logs"
+        logs.mkdir()
+        running = {"up.log": "the running system's own lines\n", "router.log": "its router\n"}
+        for name, text in running.items():
+            (logs / name).write_text(text)
+        result = run_tbsnav(["up", "-l", f"tcp/127.0.0.1:{port}", "--log-dir", str(logs)], timeout=60)
+    assert result.returncode == 1, result.stderr
+    assert f"already listens on tcp/127.0.0.1:{port}" in result.stderr
+    assert f"-e tcp/127.0.0.1:{port}" in result.stderr
+    assert f"e.g. -l tcp/127.0.0.1:{port + 1}" in result.stderr
+    assert {path.name: path.read_text() for path in logs.iterdir()} == running

@@ -126,15 +126,15 @@ def test_a_bad_scene_or_setting_exits_2_naming_it(router_endpoint, keys, tmp_pat
     flags = bus_flags(router_endpoint, keys.robot)
     assert main(["--scene", str(path), *flags]) == 2
     assert "objects[0].id: expected a non-empty string" in capsys.readouterr().err
-    assert main(["--rate", "-1", *flags]) == 2
-    assert "--rate: expected 0..1000 Hz" in capsys.readouterr().err
+    assert main(["--publish-rate", "-1", *flags]) == 2
+    assert "--publish-rate: expected 0..1000 Hz" in capsys.readouterr().err
     assert main(["--sensed", "--range-noise", "-0.1", *flags]) == 2
     assert "range_noise_m" in capsys.readouterr().err
 
 
 def test_the_service_runs_as_a_process_and_stops_on_sigterm(router_endpoint, session_factory, keys, client):
     process = tbsnav_process(
-        ["perception", "--sensed", "--rate", "5", *bus_flags(router_endpoint, keys.robot)]
+        ["perception", "--sensed", "--publish-rate", "5", *bus_flags(router_endpoint, keys.robot)]
     )
     try:
         observer = session_factory()

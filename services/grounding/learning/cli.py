@@ -30,13 +30,13 @@ __all__ = ["register"]
 
 
 def _teach_target(args: argparse.Namespace) -> Path:
-    if args.out and args.profile:
-        raise UserError("give --out FILE or --profile NAME, not both")
-    if args.out:
-        return Path(args.out)
+    if args.output and args.profile:
+        raise UserError("give -o FILE or --profile NAME, not both")
+    if args.output:
+        return Path(args.output)
     if args.profile:
         return profile_dir(args.profile) / "examples.jsonl"
-    raise UserError("say where the examples go: --out FILE or --profile NAME")
+    raise UserError("say where the examples go: -o FILE or --profile NAME")
 
 
 def _run_teach(args: argparse.Namespace) -> int:
@@ -97,11 +97,11 @@ def _run_train(args: argparse.Namespace) -> int:
     if args.profile:
         folder = profile_dir(args.profile)
         data = Path(args.data) if args.data else folder / "examples.jsonl"
-        out = Path(args.out) if args.out else folder
+        out = Path(args.output) if args.output else folder
         feature_sets = [args.feature_set or DEFAULT_FEATURE_SET]
     else:
         data = Path(args.data) if args.data else DATA_FILE
-        out = Path(args.out) if args.out else WEIGHTS_DIR
+        out = Path(args.output) if args.output else WEIGHTS_DIR
         feature_sets = (
             [args.feature_set] if args.feature_set else sorted(FEATURE_SETS, key=lambda f: f != "paper")
         )
@@ -138,7 +138,7 @@ def register(commands: Commands) -> None:
         description="Show a scene with numbered objects and keep (command, object) examples for training.",
     )
     teach.add_argument("--scene", metavar="FILE", help="scene file (default: the embedded default scene)")
-    teach.add_argument("--out", metavar="FILE", help="data set file to append to")
+    teach.add_argument("-o", "--output", metavar="FILE", help="data set file to append to")
     teach.add_argument("--profile", metavar="NAME", help="append to profile NAME's examples")
     teach.add_argument("--png", metavar="FILE", help="draw the scene with numbered objects here")
     teach.add_argument("--list", action="store_true", help="print the objects and stop")
@@ -148,11 +148,13 @@ def register(commands: Commands) -> None:
     teach.add_argument("--split", choices=SPLITS, default="train", help="train (default) or heldout")
     teach.set_defaults(run=_run_teach)
 
-    train = commands.add_training("relations", help="learn the relation weights from the examples (Sec. V-D)")
+    train = commands.add_training("relations", help="learn the spatial relations' weights from the examples")
     train.add_argument(
         "--data", metavar="FILE", help=f"examples (default {DATA_FILE.name}, or the profile's)"
     )
-    train.add_argument("--out", metavar="DIR", help="where the weights go (default: shipped, or the profile)")
+    train.add_argument(
+        "-o", "--output", metavar="DIR", help="where the weights go (default: shipped, or the profile)"
+    )
     train.add_argument("--profile", metavar="NAME", help="train profile NAME from its examples")
     train.add_argument("--feature-set", choices=sorted(FEATURE_SETS), help="train only this feature set")
     train.add_argument(

@@ -19,7 +19,10 @@ from services.planning.options import add_planner_arguments, planner_from_argume
 if TYPE_CHECKING:
     from common.commands import Commands
 
-__all__ = ["register"]
+__all__ = ["DEMONSTRATIONS_FILE", "register"]
+
+DEMONSTRATIONS_FILE = "demonstrations.json"
+"""Where ``tbsnav demonstrate`` keeps paths by default: in the working folder, never inside the package."""
 
 
 def register(commands: Commands) -> None:
@@ -29,7 +32,9 @@ def register(commands: Commands) -> None:
     )
     _scene_arguments(score)
     _term_arguments(score)
-    score.add_argument("--path", required=True, help="the path as JSON, '[[x, y], ...]' in metres")
+    score.add_argument(
+        "--path", required=True, metavar="POINTS", help="the path as JSON, '[[x, y], ...]' in metres"
+    )
     score.add_argument(
         "--json",
         action="store_true",
@@ -46,30 +51,46 @@ def register(commands: Commands) -> None:
     _term_arguments(demo)
     demo.add_argument(
         "--path",
+        metavar="POINTS",
         help="the path as JSON '[[x, y], ...]', or '-' to type 'x y' lines on stdin; "
         "without it, click on a window when there is a display, else type on stdin",
     )
     demo.add_argument(
         "--split", choices=SPLITS, default="train", help="train (default) or heldout (kept out of training)"
     )
-    demo.add_argument("--note", help="a remark kept with the demonstration")
+    demo.add_argument("--note", metavar="TEXT", help="a remark kept with the demonstration")
     demo.add_argument(
-        "--out",
+        "-o",
+        "--output",
         type=Path,
-        help="demonstration file to append to (default: services/planning/learning/demos/human.json)",
+        metavar="FILE",
+        help=f"demonstration file to append to (default {DEMONSTRATIONS_FILE} in the working folder; "
+        "train modes --demos FILE learns from it)",
     )
     demo.add_argument("--dry-run", action="store_true", help="score and draw, but keep nothing")
     demo.add_argument(
-        "--png", type=Path, default=Path("demonstration.png"), help="picture (default demonstration.png)"
+        "--png",
+        type=Path,
+        default=Path("demonstration.png"),
+        metavar="FILE",
+        help="draw the path and its score into FILE (PNG; default demonstration.png)",
     )
     demo.set_defaults(run=_run_demonstrate)
 
-    train = commands.add_training("modes", help="learn the navigation terms from the demonstrations (IOC)")
+    train = commands.add_training(
+        "modes", help="learn the navigation terms' cost maps from the demonstrated paths"
+    )
     train.add_argument(
-        "--demos", nargs="+", type=Path, help="demonstration files or folders (default: the shipped ones)"
+        "--demos",
+        nargs="+",
+        type=Path,
+        metavar="FILE",
+        help="demonstration files or folders (default: the shipped ones)",
     )
     train.add_argument("--terms", nargs="+", choices=TERMS, help="terms to learn (default: all)")
-    train.add_argument("--out", type=Path, help="weights file to write (default: the shipped one)")
+    train.add_argument(
+        "-o", "--output", type=Path, metavar="FILE", help="weights file to write (default: the shipped one)"
+    )
     train.add_argument(
         "--check", action="store_true", help="write nothing; exit 1 unless the file is reproduced"
     )
@@ -80,12 +101,14 @@ def register(commands: Commands) -> None:
 
 def _term_arguments(parser: argparse.ArgumentParser) -> None:
     """--term and --landmark, as score-path and demonstrate take them."""
-    parser.add_argument("--term", required=True, help=f"one of {', '.join(TERMS)}")
+    parser.add_argument("--term", required=True, metavar="TERM", help=f"one of {', '.join(TERMS)}")
     parser.add_argument("--landmark", metavar="ID", help="the path landmark's id (for a relation term)")
 
 
 def _scene_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scene", type=Path, help="scene file (default: the embedded default scene)")
+    parser.add_argument(
+        "--scene", type=Path, metavar="FILE", help="scene file (default: the embedded default scene)"
+    )
     add_planner_arguments(parser)
 
 
@@ -123,11 +146,7 @@ def _run_score(args: argparse.Namespace) -> int:
 
 def _run_demonstrate(args: argparse.Namespace) -> int:
     from services.planning.learning import demonstrate
-    from services.planning.learning.demonstrations import (
-        default_demos_dir,
-        read_path_argument,
-        read_typed_path,
-    )
+    from services.planning.learning.demonstrations import read_path_argument, read_typed_path
 
     scene, scene_ref = _scene(args)
     if args.path is not None:
@@ -137,7 +156,7 @@ def _run_demonstrate(args: argparse.Namespace) -> int:
     else:
         print("type waypoints 'x y', one per line, from the start; an empty line ends:", file=sys.stderr)
         points = read_typed_path(sys.stdin)
-    out = None if args.dry_run else (args.out or default_demos_dir() / "human.json")
+    out = None if args.dry_run else (args.output or Path(DEMONSTRATIONS_FILE))
     recorded = demonstrate.record(
         scene,
         scene_ref,
@@ -165,7 +184,7 @@ def _run_train(args: argparse.Namespace) -> int:
     from services.planning.learning.training import report_table, train_modes, weights_document, write_weights
     from services.planning.modes import default_weights_path, load_model, model_to_dict
 
-    out = args.out or default_weights_path()
+    out = args.output or default_weights_path()
     demos = load_demonstrations(args.demos)
     config, planning = TrainingConfig(), PlanningConfig()
     terms = args.terms or list(TERMS)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import io
-from datetime import datetime
+import json
+import re
+from datetime import UTC, datetime
 
 import pytest
 from mcap.reader import make_reader
@@ -50,7 +52,7 @@ def test_info_describes_a_committed_recording(capsys):
 
 @pytest.mark.parametrize("command", [["recording", "info"], ["replay"], ["recording", "export"]])
 def test_a_missing_file_or_one_that_is_not_mcap_is_one_line_and_exit_2(capsys, tmp_path, command):
-    out = [str(tmp_path / "out.mcap")] if command[-1] == "export" else []
+    out = ["-o", str(tmp_path / "out.mcap")] if command[-1] == "export" else []
     code, _, err = run(capsys, *command, str(tmp_path / "nope.mcap"), *out)
     assert code == 2 and "no recording" in err and "nope.mcap" in err and "Traceback" not in err
     text = tmp_path / "notes.mcap"
@@ -61,7 +63,7 @@ def test_a_missing_file_or_one_that_is_not_mcap_is_one_line_and_exit_2(capsys, t
 
 @pytest.mark.parametrize("command", [["replay"], ["recording", "export"]])
 def test_a_bad_key_expression_is_one_line_and_exit_2(capsys, tmp_path, command):
-    out = [str(tmp_path / "out.mcap")] if command[-1] == "export" else []
+    out = ["-o", str(tmp_path / "out.mcap")] if command[-1] == "export" else []
     code, _, err = run(capsys, *command, str(RECORDING), *out, "--keys", "tbsnav/robot*/world")
     assert code == 2 and "uses * inside a chunk" in err
 
@@ -100,12 +102,50 @@ def test_repair_in_place_replaces_the_damaged_file(capsys, tmp_path):
 
 def test_export_writes_foxglove_messages_and_says_what_it_left_out(capsys, tmp_path):
     out_path = tmp_path / "foxglove.mcap"
-    code, out, err = run(capsys, "recording", "export", str(RECORDING), str(out_path))
+    code, out, err = run(capsys, "recording", "export", str(RECORDING), "-o", str(out_path))
     assert code == 0, err
     assert "/tbsnav/robot1/world" in out and "/tbsnav/robot1/plan" in out and "left out:" in out
+    assert "attachment tbsnav-foxglove-layout.json" in out and "--layout FILE" in out
     assert make_reader(out_path.open("rb")).get_summary().statistics.message_count > 0
-    code, _, err = run(capsys, "recording", "export", str(RECORDING), str(out_path))
+    code, _, err = run(capsys, "recording", "export", str(RECORDING), "-o", str(out_path))
     assert code == 2 and "exists" in err
+
+
+def test_export_writes_beside_the_recording_by_default_and_the_layout_as_a_file_to_import(capsys, tmp_path):
+    source = tmp_path / "run.mcap"
+    source.write_bytes(RECORDING.read_bytes())
+    layout = tmp_path / "run.layout.json"
+    code, out, err = run(capsys, "recording", "export", str(source), "--layout", str(layout))
+    assert code == 0, err
+    exported = tmp_path / "run.foxglove.mcap"
+    assert make_reader(exported.open("rb")).get_summary().statistics.message_count > 0
+    attached = {a.name: a.data for a in make_reader(exported.open("rb")).iter_attachments()}
+    assert attached["tbsnav-foxglove-layout.json"].decode() == layout.read_text()
+    assert json.loads(layout.read_text()) and "Import from file" in out
+
+
+def test_info_on_a_cut_file_exits_1_so_a_script_can_tell(capsys, tmp_path):
+    cut = cut_recording(tmp_path)
+    code, out, _ = run(capsys, "recording", "info", str(cut))
+    assert code == 1 and "DAMAGED" in out
+    code, out, _ = run(capsys, "recording", "info", str(cut), "--json")
+    assert code == 1 and json.loads(out)["damage"]
+    assert run(capsys, "recording", "info", str(tmp_path / "whole.mcap"))[0] == 0
+
+
+def test_info_prints_the_start_as_a_date_and_time_and_the_epoch_in_json(capsys):
+    out = run(capsys, "recording", "info", str(RECORDING))[1]
+    document = json.loads(run(capsys, "recording", "info", str(RECORDING), "--json")[1])
+    start = datetime.fromtimestamp(document["start_ns"] / 1e9, tz=UTC)
+    (line,) = [line for line in out.splitlines() if line.startswith("start:")]
+    assert line.split(maxsplit=1)[1].startswith(start.strftime("%Y-%m-%d %H:%M:%S")) and line.endswith("UTC")
+    assert document["start"] == line.split(maxsplit=1)[1] and isinstance(document["start_ns"], int)
+
+
+def test_info_says_over_what_span_a_channel_rate_is(capsys):
+    out = run(capsys, "recording", "info", str(RECORDING))[1]
+    rated = [line for line in out.splitlines() if " Hz)" in line]
+    assert rated and all(re.search(r"msgs over \d+\.\d{3} s \(\d+\.\d{2} Hz\)", line) for line in rated)
 
 
 def test_replay_moves_keys_to_another_robot_and_leaves_other_keys():

@@ -89,8 +89,8 @@ def test_learned_relations_beat_ignoring_them_on_held_out_examples(examples) -> 
 
 
 def test_training_reproduces_the_shipped_weights_exactly(tmp_path, capsys) -> None:
-    """`tbsnav train relations --out DIR` writes byte-for-byte the shipped files; --check agrees."""
-    assert main(["train", "relations", "--out", str(tmp_path)]) == 0
+    """`tbsnav train relations -o DIR` writes byte-for-byte the shipped files; --check agrees."""
+    assert main(["train", "relations", "-o", str(tmp_path)]) == 0
     for feature_set in FEATURE_SETS:
         shipped = shipped_weights_path(feature_set)
         assert (tmp_path / shipped.name).read_bytes() == shipped.read_bytes(), feature_set

@@ -65,17 +65,17 @@ def test_teach_from_flags(tmp_path, capsys) -> None:
     """`tbsnav teach --command --answer` appends one example; half the pair, or no target, is a user error."""
     out = tmp_path / "t.jsonl"
     png = tmp_path / "s.png"
-    args = ["teach", "--out", str(out), "--png", str(png), "--command", "navigate to car front of grass"]
+    args = ["teach", "-o", str(out), "--png", str(png), "--command", "navigate to car front of grass"]
     assert main([*args, "--answer", "14"]) == 0
     assert png.is_file() and len(load_examples(out)) == 1
     assert main(args) == 2
     assert "--command and --answer go together" in capsys.readouterr().err
     assert main(["teach", "--command", "navigate to car front of grass", "--answer", "14"]) == 2
-    assert "--out FILE or --profile NAME" in capsys.readouterr().err
+    assert "-o FILE or --profile NAME" in capsys.readouterr().err
 
 
 def test_teach_list_shows_the_objects_without_a_data_set(capsys) -> None:
-    """``tbsnav teach --list`` only looks: it needs no --out or --profile, as docs/grounding.md shows it."""
+    """``tbsnav teach --list`` only looks: it needs no -o or --profile, as docs/grounding.md shows it."""
     assert main(["teach", "--list"]) == 0
     listing = capsys.readouterr().out
     assert listing == scene_listing(default_scene()) + "\n" and "18" in listing

@@ -9,9 +9,11 @@ from unittest.mock import patch
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from support import REPO
 
 from common.scene import default_scene, save_scene
 from services.cli import main
+from services.planning.learning.cli import DEMONSTRATIONS_FILE
 from services.planning.learning.demonstrations import load_demonstrations
 
 pytestmark = pytest.mark.unit
@@ -93,12 +95,12 @@ def test_demonstrate_typed_headless_appends_and_draws(capsys, tmp_path, monkeypa
     out, png = tmp_path / "mine.json", tmp_path / "demo.png"
     monkeypatch.setattr("sys.stdin", io.StringIO("10 0\n8.5 5\n8.5 9\n\n"))
     common = ["demonstrate", "--scene", str(scene), "--term", "left", "--landmark", "14"]
-    code, text, err = run(capsys, *common, "--out", str(out), "--png", str(png))
+    code, text, err = run(capsys, *common, "-o", str(out), "--png", str(png))
     assert code == 0, err
     assert "type waypoints" in err and "ratio" in text and f"kept as demonstration 0 of {out}" in text
     assert png.stat().st_size > 10_000
     typed = "[[10, 0], [13, 2], [13, 6]]"
-    code, text, _ = run(capsys, *common, "--out", str(out), "--png", str(png), "--path", typed)
+    code, text, _ = run(capsys, *common, "-o", str(out), "--png", str(png), "--path", typed)
     assert code == 0 and "kept as demonstration 1" in text
     demos = load_demonstrations([out])
     assert [d.path[-1] for d in demos] == [(8.5, 9.0), (13.0, 6.0)]
@@ -107,7 +109,7 @@ def test_demonstrate_typed_headless_appends_and_draws(capsys, tmp_path, monkeypa
 
 def test_demonstrate_dry_run_keeps_nothing_and_refuses_bad_paths(capsys, tmp_path):
     out = tmp_path / "none.json"
-    argv = ["demonstrate", "--term", "quickly", "--out", str(out), "--png", str(tmp_path / "d.png")]
+    argv = ["demonstrate", "--term", "quickly", "-o", str(out), "--png", str(tmp_path / "d.png")]
     code, text, _ = run(capsys, *argv, "--dry-run", "--path", "[[10, 0], [10, 3]]")
     assert code == 0 and "ratio" in text and not out.exists()
     code, _, err = run(capsys, *argv, "--path", "[[10, 0]]")
@@ -119,3 +121,16 @@ def test_train_modes_check_reproduces_one_term(capsys):
     assert code == 0, err
     assert "reproduced" in err and "iteration 150/150" in err
     assert out.startswith("| term |") and "| quickly | 10 / 5 |" in out
+
+
+def test_demonstrate_keeps_paths_in_the_working_folder_by_default_never_in_the_package(
+    capsys, tmp_path, monkeypatch
+):
+    package = REPO / "services" / "planning" / "learning" / "demos"
+    before = {path: path.stat().st_mtime_ns for path in package.rglob("*")}
+    monkeypatch.chdir(tmp_path)
+    argv = ["demonstrate", "--term", "quickly", "--png", "d.png", "--path", "[[10, 0], [10, 3]]"]
+    code, text, err = run(capsys, *argv)
+    assert code == 0, err
+    assert f"of {DEMONSTRATIONS_FILE}" in text and (tmp_path / DEMONSTRATIONS_FILE).is_file()
+    assert {path: path.stat().st_mtime_ns for path in package.rglob("*")} == before

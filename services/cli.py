@@ -38,11 +38,11 @@ COMMANDS: dict[str, Entry] = {
         "print the world model the perception service would publish for a scene", ("services.perception.cli",)
     ),
     "ground": Entry(
-        "ground a TBS command's goal and path landmark in a scene (Algorithms 1 and 2)",
+        "find which object a TBS command means as its goal (and its path landmark) in a scene, and how sure",
         ("services.pipeline.cli",),
     ),
     "plan": Entry(
-        "parse, ground and plan a TBS command on a scene (Field D* on the learned cost map)",
+        "plan the robot's path for a TBS command on a scene, the way its mode and path relation ask",
         ("services.pipeline.cli",),
     ),
     "search": Entry(
@@ -70,8 +70,7 @@ COMMANDS: dict[str, Entry] = {
         ("services.grounding.learning.cli", "services.planning.learning.cli"),
     ),
     "up": Entry(
-        "start the router, perception, planning, grounding and gateway, restart any that crash; "
-        "Ctrl-C stops them",
+        "start the router and the services, restart any that crash; Ctrl-C stops them",
         ("services.system.supervisor",),
     ),
     "demo": Entry(
@@ -110,13 +109,26 @@ COMMANDS: dict[str, Entry] = {
 
 
 def entries() -> dict[str, Entry]:
-    """:data:`COMMANDS`, then one program per service of deploy/system.toml (its ``module`` and ``help``)."""
+    """:data:`COMMANDS`, then one program per service of deploy/system.toml (its ``module`` and ``help``).
+
+    ``up``'s line names what it starts, as deploy/system.toml declares it, so that it cannot go stale.
+    """
+    system = load_system()
     services = {
         s.subcommand: Entry(s.help or f"run the {s.name} service", (s.module,), program=True)
-        for s in load_system().services
+        for s in system.services
         if s.module is not None
     }
-    return {**COMMANDS, **services}
+    up = COMMANDS["up"]
+    started = [s.name for s in system.services if not s.optional]
+    optional = [s.name for s in system.services if s.optional]
+    also = f" (and, when asked, the {', '.join(optional)})" if optional else ""
+    up = Entry(
+        f"start the router, {', '.join(started[:-1])} and {started[-1]}{also}, restart any that crash; "
+        "Ctrl-C stops them",
+        up.modules,
+    )
+    return {**COMMANDS, "up": up, **services}
 
 
 def version() -> str:
@@ -132,7 +144,9 @@ def build(wanted: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tbsnav",
         description="Robots that take TBS commands in words and go where people mean.",
-        epilog="Each subcommand has its own --help. Services take Zenoh's usual flags.",
+        epilog="Each subcommand has its own --help. The services and the clients of the bus (chat, console, "
+        "foxglove, replay) find the system with -e ENDPOINT (the router to join, default "
+        "tcp/127.0.0.1:7447), -c FILE (a Zenoh configuration) and --robot ID.",
     )
     parser.add_argument("--version", action="version", version=f"tbsnav {version()}")
     subparsers = parser.add_subparsers(dest="subcommand", metavar="COMMAND")

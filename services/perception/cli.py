@@ -25,9 +25,9 @@ def register(commands: Commands) -> None:
     parser = commands.add(
         "perceive",
         description=(
-            "Print the world model that the perception service would publish for a scene: the scene as "
-            "given (oracle, the default) or, with --sensed, what one simulated LADAR scan from the robot's "
-            "pose sees."
+            "Print the world model that the perception service would publish for a scene: the scene's "
+            "objects and labels as the file gives them (the default) or, with --sensed, what one simulated "
+            "LADAR scan from the robot's pose sees."
         ),
     )
     add_perception_arguments(parser)

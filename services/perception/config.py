@@ -137,7 +137,9 @@ _LIDAR_FLAGS = {
 def add_sensor_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the flags of simulated sensing (shared by ``tbsnav perceive`` and the perception service)."""
     group = parser.add_argument_group("simulated sensing (with --sensed)")
-    group.add_argument("--sensed", action="store_true", help="simulate LADAR sensing instead of the oracle")
+    group.add_argument(
+        "--sensed", action="store_true", help="simulate LADAR sensing instead of reading the scene as it is"
+    )
     group.add_argument(
         "--seed", type=int, default=0, metavar="N", help="seed of the sensing noise (default: 0)"
     )

@@ -55,7 +55,7 @@ def secure_hosts(two_hosts, tmp_path_factory) -> tuple[TwoHosts, HostProcess, Ho
     made = make_certs(tmp_path / "certs", hosts.ip("robot"))
     folders = {host: tmp_path / f"{host}-share" for host in TwoHosts.HOSTS}
     for host, folder in folders.items():  # each host gets its own part of the folder, no more
-        result = run_tbsnav(["deploy", "share", "--profile", host, str(made), str(folder)])
+        result = run_tbsnav(["deploy", "share", "--profile", host, str(made), "-o", str(folder)])
         assert result.returncode == 0, result.stderr
     robot = hosts.up("robot", ROBOT, tmp_path / "robot", "--secure", str(folders["robot"]), timeout=START_S)
     laptop = hosts.up(

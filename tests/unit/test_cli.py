@@ -68,6 +68,31 @@ def test_no_help_cites_the_design_page_or_a_contract_number(capsys):
         assert not CONTRACT_WORDS.search(page), f"tbsnav {name} --help cites {CONTRACT_WORDS.search(page)[0]}"
 
 
+PAPER_WORDS = re.compile(
+    r"Algorithms? \d|\bAlg\.|\bSec\. [IVX]|\bEq\. \d|\bIOC\b|\boracle\b|usual flags|out of the joint"
+    r"|Fig\. \d",
+    re.I,
+)
+"""The paper's terms and numbers, which help leaves to the docs: help says what a flag does for the user."""
+
+
+def test_no_help_speaks_the_papers_terms(capsys):
+    pages = {" ".join(line): help_text(capsys, *line) for line in command_lines()}
+    pages["tbsnav"] = help_text(capsys)
+    found = {name: PAPER_WORDS.findall(page) for name, page in pages.items()}
+    assert not {name: words for name, words in found.items() if words}
+
+
+def test_the_list_says_truthfully_what_up_starts(capsys):
+    from common.system import load_system
+
+    line = " ".join(help_text(capsys).split())
+    (up,) = re.findall(r" up (start .*?) Ctrl-C stops them", line)
+    for service in load_system().services:
+        assert service.name in up, f"tbsnav --help: up does not say it starts {service.name}"
+    assert "executive" in up and "recorder" in up.partition("when asked")[2]
+
+
 def test_defaults_in_help_are_the_real_ones(capsys):
     def words(*argv: str) -> str:
         return " ".join(help_text(capsys, *argv).split())

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import queue
+import sys
 import threading
 import uuid
 from collections.abc import Callable
@@ -21,7 +22,7 @@ from common.scene import Pose
 from common.tbs import is_search
 from common.world import World, WorldError, pose_from_message, world_from_message
 
-__all__ = ["HELP", "ChatClient", "ChatSession", "format_reply"]
+__all__ = ["HELP", "PROMPT", "ChatClient", "ChatSession", "format_reply"]
 
 HELP = """\
 Type a command, e.g.:  navigate covertly around the building to the car left of the fire hydrant
@@ -151,21 +152,68 @@ def world_listing(world: World) -> str:
     return "\n".join(rows)
 
 
+PROMPT = "tbsnav> "
+
+
+def _erase_prompt() -> None:
+    """Clear the terminal line holding the prompt, so that a line printed meanwhile takes its place."""
+    if sys.stdout.isatty():
+        sys.stdout.write("\r\x1b[K")
+
+
+def _show_prompt() -> None:
+    """Show the prompt again, with what the person had typed so far (where readline knows it)."""
+    typed = ""
+    try:
+        import readline
+
+        typed = readline.get_line_buffer()
+    except ImportError:  # pragma: no cover - platforms without readline
+        pass
+    sys.stdout.write(PROMPT + typed)
+    sys.stdout.flush()
+
+
 class ChatSession:
-    """The interactive loop: commands to the gateway, slash commands handled here."""
+    """The interactive loop: commands to the gateway, slash commands handled here.
+
+    A search's progress and answer arrive while the person may be typing at
+    the prompt: each such line takes the prompt's place (``erase_prompt``)
+    and the prompt follows it again (``show_prompt``), so that the last
+    thing on screen is always a prompt. Progress of a search already
+    answered is not printed: it would come after its answer.
+    """
 
     def __init__(
         self,
         client: ChatClient,
         output: Callable[[str], None] = print,
         draw_scene: Callable[[World, Path], None] | None = None,
+        *,
+        erase_prompt: Callable[[], None] = _erase_prompt,
+        show_prompt: Callable[[], None] = _show_prompt,
     ) -> None:
         self.client = client
         self.output = output
         self.draw_scene = draw_scene
+        self.erase_prompt = erase_prompt
+        self.show_prompt = show_prompt
         self.searches: list[threading.Thread] = []
         """Searches sent from this session, each waiting for its answer on a thread of its own."""
         self._printer: threading.Thread | None = None
+        self._lock = threading.Lock()
+        self._prompting = False
+        self._answered: set[str] = set()
+        """Command ids of the searches already answered: their late progress is dropped."""
+
+    def _print_meanwhile(self, text: str) -> None:
+        """Print a line that arrived while the prompt may be waiting (call with the lock held)."""
+        if self._prompting:
+            self.erase_prompt()
+            self.output(text)
+            self.show_prompt()
+        else:
+            self.output(text)
 
     def handle(self, line: str) -> bool:
         """Handle one line; returns False when the person asked to leave."""
@@ -196,9 +244,14 @@ class ChatSession:
         if self._printer is None:
             self._printer = threading.Thread(target=self._print_progress, name="chat-progress", daemon=True)
             self._printer.start()
-        thread = threading.Thread(
-            target=lambda: self.output(format_reply(self.client.send(line))), name="chat-search", daemon=True
-        )
+
+        def answer() -> None:
+            reply = self.client.send(line)
+            with self._lock:
+                self._answered.add(reply.command_id)
+                self._print_meanwhile(format_reply(reply))
+
+        thread = threading.Thread(target=answer, name="chat-search", daemon=True)
         self.searches.append(thread)
         self.output("searching; progress follows (/stop or a new command cancels)")
         thread.start()
@@ -206,7 +259,9 @@ class ChatSession:
     def _print_progress(self) -> None:
         while True:
             progress = self.client.progress.get()
-            self.output(f"  {progress.message}")
+            with self._lock:
+                if progress.command_id not in self._answered:
+                    self._print_meanwhile(f"  {progress.message}")
 
     def wait(self, timeout: float | None = None) -> None:
         """Wait for the searches sent from this session to be answered."""
@@ -240,7 +295,13 @@ class ChatSession:
         self.output(f"tbsnav chat as {self.client.client_id}; /help for help")
         while True:
             try:
-                line = read("tbsnav> ")
+                with self._lock:
+                    self._prompting = True
+                try:
+                    line = read(PROMPT)
+                finally:
+                    with self._lock:
+                        self._prompting = False
             except EOFError:
                 self.output("")
                 # Lines piped in: their searches still answer before the chat leaves.

@@ -259,6 +259,22 @@ def interpret_choice(text: str, candidates: Sequence[Candidate], world_ids: Sequ
     return word if word in ids else None
 
 
+def looks_like_a_choice(text: str) -> bool:
+    """Whether ``text`` reads as an answer to a question ("2", "the first one", "#3"), not as a command."""
+    words = re.findall(r"[a-z0-9]+", text.lower().replace("#", " "))
+    meaningful = [w for w in words if w not in _FILLER]
+    if words and words[0] in _OBJECT_WORDS and len(words) == 2:
+        return True
+    return len(meaningful) == 1 and (meaningful[0] in _ORDINALS or meaningful[0].isdigit())
+
+
+NO_QUESTION = (
+    'there is no question to answer: {text!r} would answer one ("Which car do you mean?"), and none '
+    "is open{expired}. Type a command, e.g. navigate to the car"
+)
+"""The reply to a bare answer when no clarify reply is waiting for one."""
+
+
 # --- the conversation ------------------------------------------------------------------------------
 
 GROUNDING_SERVICE = "grounding"
@@ -373,7 +389,19 @@ class Conversation:
         try:
             command = parse(text)
         except UserError as error:
-            return self._answered_at_once(self.refusal(command_id, str(error), text))
+            if not looks_like_a_choice(text):
+                return self._answered_at_once(self.refusal(command_id, str(error), text))
+            if clarification is not None and clarification.expires >= now:
+                # An answer that names none of the choices leaves the question open for the next try.
+                self.clarifications[client] = clarification
+                count = len(clarification.candidates)
+                message = (
+                    f"{_shown(text.strip())!r} is none of the choices: answer 1 to {count} or an object id"
+                )
+            else:
+                expired = "" if clarification is None else " (the last one expired)"
+                message = NO_QUESTION.format(text=_shown(text.strip()), expired=expired)
+            return self._answered_at_once(self.refusal(command_id, message, text))
         if command.action == "search":
             return self._search(text, client, command, now, command_id=command_id)
         return self._dispatch(text, client, command, now, command_id=command_id)

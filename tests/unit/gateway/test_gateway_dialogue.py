@@ -346,6 +346,40 @@ def test_clarification_expires_and_a_new_command_replaces_it():
     assert isinstance(late, Reply) and late.message.status == "error"  # "1" is not a command
 
 
+@pytest.mark.parametrize("text", ["2", "the first one", "#3", "second", "object 15"])
+def test_an_answer_with_no_question_open_says_there_is_no_question(text):
+    talk = Conversation(ConversationSettings())
+    reply = talk.receive(text, "c1", now=0.0)
+    assert isinstance(reply, Reply) and reply.message.status == "error"
+    assert "no question to answer" in reply.message.message and "syntax error" not in reply.message.message
+
+
+def test_an_answer_after_the_question_expired_says_so():
+    talk = Conversation(ConversationSettings(clarify_ttl_s=10))
+    first = talk.receive("Navigate to the car", "c1", now=0.0)
+    talk.on_grounding(
+        grounding(first.command_id, scored(("17", 0.5), ("18", 0.5)), stamp_ns=1), 0.0, describe
+    )
+    late = talk.receive("1", "c1", now=11.0)
+    assert "no question to answer" in late.message.message and "expired" in late.message.message
+
+
+def test_an_answer_naming_none_of_the_choices_keeps_the_question_open():
+    talk = Conversation(ConversationSettings(clarify_ratio=0.8))
+    first = talk.receive("Navigate to the car near the grass", "c1", now=0.0)
+    talk.on_grounding(grounding(first.command_id, CLOSE, stamp_ns=1), 0.0, describe)
+    wrong = talk.receive("7", "c1", now=1.0)
+    assert isinstance(wrong, Reply) and "none of the choices: answer 1 to 3" in wrong.message.message
+    assert isinstance(talk.receive("2", "c1", now=2.0), Dispatch)
+
+
+def test_a_mistyped_command_is_still_a_syntax_error():
+    reply = Conversation(ConversationSettings()).receive(
+        "navigate to the car behnid the grass", "c1", now=0.0
+    )
+    assert "no question" not in reply.message.message and "behnid" in reply.message.message
+
+
 def test_expired_clarifications_are_dropped_by_the_clock():
     talk = Conversation(ConversationSettings(clarify_ttl_s=10))
     for client, now in (("a", 0.0), ("b", 5.0)):

@@ -58,9 +58,11 @@ __all__ = [
     "check_route",
     "default_planner",
     "heading",
+    "is_notch",
     "path_length",
     "plan_path",
     "simplify",
+    "tidy",
     "warm_up",
 ]
 
@@ -238,6 +240,55 @@ def simplify(points: NDArray[np.float64], tolerance: float = 1e-7) -> NDArray[np
     scale = np.hypot(*before.T) * np.hypot(*after.T)
     straight = (np.abs(cross) <= tolerance * scale) & (dot > 0)
     return pts[np.concatenate([[True], ~straight, [True]])]
+
+
+TINY_SEGMENT_CELLS = 0.25
+"""A segment shorter than this many cells reads as no segment (two waypoints printed alike)."""
+
+
+def is_notch(before: ArrayLike, point: ArrayLike, after: ArrayLike, cell: float) -> bool:
+    """Whether ``point`` is a tiny step (a segment of under :data:`TINY_SEGMENT_CELLS` cells beside it) or a
+    turn back by more than a right angle next to a segment shorter than a cell."""
+    a, p, b = (np.asarray(v, dtype=np.float64).reshape(2) for v in (before, point, after))
+    into, out = p - a, b - p
+    shortest = min(np.hypot(*into), np.hypot(*out))
+    return bool(shortest < TINY_SEGMENT_CELLS * cell or (shortest < cell and float(into @ out) < 0.0))
+
+
+def tidy(points: ArrayLike, costs: NDArray[np.float64], grid: Grid) -> NDArray[np.float64]:
+    """The path without zero-length segments, and without notches (detours shorter than a cell) that do
+    not pay.
+
+    Where two searches' pieces meet (a leg and the ring's arc, the grid's cell
+    centres and a goal corner) a path can repeat a waypoint or step back by
+    less than a cell: a notch a robot would drive and a person reads as a
+    mistake. Such a waypoint (:func:`is_notch`) is dropped when going straight
+    past it costs no more, so the cost never rises; one kept is a detour that
+    pays, round an obstacle's corner or a dearer cell. Gentle bends (the arc of
+    "around") stay as they are, and so do the ends.
+    """
+    pts = [np.asarray(p, dtype=np.float64) for p in np.asarray(points, dtype=np.float64).reshape(-1, 2)]
+    cell = grid.resolution
+
+    def cost(*piece: NDArray[np.float64]) -> float:
+        return polyline_cost(costs, grid.to_grid(np.vstack(piece)))
+
+    changed = True
+    while changed and len(pts) > 2:
+        changed = False
+        i = 1
+        while i < len(pts) - 1:
+            before, point, after = pts[i - 1], pts[i], pts[i + 1]
+            if is_notch(before, point, after, cell):
+                straight = cost(before, after)
+                if math.isfinite(straight) and straight <= cost(before, point, after) * (1 + 1e-9) + 1e-12:
+                    del pts[i]
+                    changed = True
+                    continue
+            i += 1
+    if len(pts) > 2 and np.hypot(*(pts[-1] - pts[-2])) <= 1e-9:
+        del pts[-2]  # a repeated end: its twin before it goes (and the end stays)
+    return np.vstack(pts)
 
 
 def _world_key(world: World) -> Hashable:
@@ -592,6 +643,8 @@ class Planner:
         region: GoalRegion,
         goal_id: str | None,
         where: str,
+        *,
+        tidy_path: bool = True,
     ) -> PlannedPath:
         search = self.around_search(
             world, cost_field, landmark_id, allowed=np.flatnonzero(region.cells), costs=costs
@@ -605,15 +658,24 @@ class Planner:
                 "obstacles or the map's edge close every way round it",
                 goal_id,
             )
-        return _around_path(cost_field, search, route, start_xy, region, goal_id)
+        return _around_path(cost_field, search, route, start_xy, region, goal_id, tidy_path=tidy_path)
 
     def plan_between(
-        self, cost_field: CostField, start: ArrayLike, end: ArrayLike, world: World | None = None
+        self,
+        cost_field: CostField,
+        start: ArrayLike,
+        end: ArrayLike,
+        world: World | None = None,
+        *,
+        tidy_path: bool = True,
     ) -> PlannedPath:
         """The optimal path between two points under a cost field (ends exactly at ``end``).
 
         Given the ``world``, a cost field of "around" plans a path that goes
         round its landmark by half a turn (see :mod:`services.planning.around`).
+        ``tidy_path=False`` keeps the searches' raw path (see :func:`tidy`): the
+        learning side uses it, so that the shipped demonstrations and weights
+        it made reproduce exactly.
         """
         grid = cost_field.grid
         end_xy = np.asarray(end, dtype=np.float64).reshape(2)
@@ -630,9 +692,17 @@ class Planner:
         start_xy = np.asarray(start, dtype=np.float64).reshape(2)
         landmark = cost_field.landmark
         if world is not None and "around" in cost_field.terms and landmark is not None:
-            return self._plan_around(world, cost_field, costs, start_xy, landmark, region, None, where)
+            return self._plan_around(
+                world, cost_field, costs, start_xy, landmark, region, None, where, tidy_path=tidy_path
+            )
         return _plan(
-            cost_field=cost_field, costs=costs, start_xy=start_xy, region=region, goal_id=None, where=where
+            cost_field=cost_field,
+            costs=costs,
+            start_xy=start_xy,
+            region=region,
+            goal_id=None,
+            where=where,
+            tidy_path=tidy_path,
         )
 
 
@@ -644,6 +714,7 @@ def _plan(
     region: GoalRegion,
     goal_id: str | None,
     where: str,
+    tidy_path: bool = True,
 ) -> PlannedPath:
     grid = cost_field.grid
     start = cost_field.occupancy.start
@@ -680,17 +751,25 @@ def _plan(
         scored.append((cost, name, simple))
     grid_cost = scored[0][0]
     cost, name, points = min(scored, key=lambda item: item[0])
-    return _planned(cost_field, points, cost, goal_id, name, grid_cost)
+    return _planned(cost_field, costs, points, goal_id, name, grid_cost, tidy_path=tidy_path)
 
 
 def _planned(  # noqa: PLR0917 - private: one call shape
     cost_field: CostField,
+    costs: NDArray[np.float64],
     points: NDArray[np.float64],
-    cost: float,
     goal_id: str | None,
     planner: str,
     grid_cost: float,
+    *,
+    tidy_path: bool,
 ) -> PlannedPath:
+    """The path a plan returns, priced on the costs it was searched on: the one place every planner's path
+    passes, so the one place it is tidied (:func:`tidy`)."""
+    grid = cost_field.grid
+    if tidy_path:
+        points = tidy(points, costs, grid)
+    cost = polyline_cost(costs, grid.to_grid(points)) * grid.resolution
     return PlannedPath(
         waypoints=tuple((float(x), float(y)) for x, y in points),
         length_m=path_length(points),
@@ -741,6 +820,8 @@ def _around_path(  # noqa: PLR0917 - private: one call shape
     start_xy: NDArray[np.float64],
     region: GoalRegion | None,
     goal_id: str | None,
+    *,
+    tidy_path: bool = True,
 ) -> PlannedPath:
     """The executed path of an "around" route: its legs by Field D* where they keep the sweep, else the
     grid search's; the arc along the ring's curve. ``region`` is None for a loop (it ends on the arc)."""
@@ -782,7 +863,7 @@ def _around_path(  # noqa: PLR0917 - private: one call shape
             scored.append((not kept, cost, "around/" + "+".join(names), points))
     grid_cost = next(c for _, c, name, _ in scored if name == "around/dijkstra8")
     _, cost, name, points = min(scored, key=lambda item: item[:2])
-    return _planned(cost_field, points, cost, goal_id, name, grid_cost)
+    return _planned(cost_field, costs, points, goal_id, name, grid_cost, tidy_path=tidy_path)
 
 
 def warm_up() -> float:

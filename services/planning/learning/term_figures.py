@@ -33,7 +33,7 @@ def _fig3(out: Path, model: ModeModel) -> Path:
     figure, axes = new_figure(2, 5.0)
     for ax, term in zip(axes, ("left", "right"), strict=True):
         cost_field = planner.cost_field(world, start, (term,), "1", 1.5708)
-        path = planner.plan_between(cost_field, start, end)
+        path = planner.plan_between(cost_field, start, end, tidy_path=False)
         draw_costs(ax, cost_field.grid, cost_field.costs, cost_field.occupancy.blocked)
         draw_world(ax, world, labels=False)
         draw_path(ax, path.waypoints, colour="white", label="optimal path under the learned cost")

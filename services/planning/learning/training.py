@@ -61,7 +61,7 @@ def plan_demonstration(planner: Planner, demo: Demonstration, term: str | None =
     cost_field = planner.cost_field(
         world, demo.path[0], (term or demo.term,), demo.landmark, heading(demo.path)
     )
-    return planner.plan_between(cost_field, demo.path[0], demo.path[-1], world)
+    return planner.plan_between(cost_field, demo.path[0], demo.path[-1], world, tidy_path=False)
 
 
 def _scores(planner: Planner, demos: Sequence[Demonstration], radius_m: float) -> Scores:

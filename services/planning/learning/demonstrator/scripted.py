@@ -268,7 +268,7 @@ def _demonstrate(
             legs = []
             for a, b in itertools.pairwise(waypoints):
                 field = CostField(maps.grid, costs, maps.occupancy(a), (term,), landmark)
-                legs.append(np.asarray(planner.plan_between(field, a, b).waypoints))
+                legs.append(np.asarray(planner.plan_between(field, a, b, tidy_path=False).waypoints))
         except PlanningError:
             continue
         path = np.vstack([legs[0], *(leg[1:] for leg in legs[1:])])

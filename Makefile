@@ -19,9 +19,15 @@ install: $(VENV)/.installed-test
 # console's browser test drives through Playwright (whose own browser download cannot work here);
 # iproute2 (ip netns) for the two-host tests; openssl for deploy/secure/make-certs.
 SYSTEM_TOOLS := chromium:chromium ip:iproute2 openssl:openssl
+# Without root, sudo is asked (without a password prompt); failing that, nothing is run and the missing
+# packages are named, so that someone with root can install them.
 system-tools:
 	@missing=$$(for pair in $(SYSTEM_TOOLS); do command -v $${pair%%:*} >/dev/null || echo $${pair#*:}; done); \
-	if [ -n "$$missing" ]; then apt-get update && apt-get install -y $$missing; fi
+	if [ -z "$$missing" ]; then exit 0; fi; \
+	if [ "$$(id -u)" = 0 ]; then as_root=""; \
+	elif command -v sudo >/dev/null && sudo -n true 2>/dev/null; then as_root="sudo -n"; \
+	else echo "make: the tests need $$(echo $$missing) (not installed); as root: apt-get install -y $$(echo $$missing)" >&2; exit 1; fi; \
+	$$as_root apt-get update && $$as_root apt-get install -y $$missing
 
 demo: install
 	$(BIN)/tbsnav demo

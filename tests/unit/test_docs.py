@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import re
+import shutil
+import subprocess
 from functools import cache
 from pathlib import Path
 
@@ -141,3 +144,27 @@ def test_a_broken_link_or_path_is_caught(tmp_path: Path):
     assert DOCS_PATH.findall("see docs/tbs.md. and docs/img/x.png)") == ["docs/tbs.md", "docs/img/x.png"]
     assert CONTRACT_WORDS.search("the JSON of C3") and CONTRACT_WORDS.search("see DESIGN.md")
     assert not CONTRACT_WORDS.search("C++ and 3C and C10")
+
+
+def test_the_front_page_says_what_make_test_installs_and_what_happens_without_root():
+    tools = re.search(r"^SYSTEM_TOOLS := (.*)$", (REPO / "Makefile").read_text(encoding="utf-8"), re.M)
+    assert tools is not None
+    packages = [pair.partition(":")[2] for pair in tools.group(1).split()]
+    said = " ".join((REPO / "README.md").read_text(encoding="utf-8").split())
+    assert "Both need only Python" not in said
+    head = said[said.index("## Two commands") : said.index("## A five-minute tour")]
+    assert all(package.lower() in head.lower() for package in packages), packages
+    assert "apt-get" in head and "root" in head and "sudo" in head
+
+
+def test_without_root_make_names_the_missing_packages_and_installs_nothing(tmp_path):
+    runuser = shutil.which("runuser")
+    if os.geteuid() != 0 or runuser is None:
+        pytest.skip("needs root, to run make as another user")
+    command = [runuser, "-u", "nobody", "--", "make", "-s", "-C", str(REPO), "system-tools"]
+    missing = "SYSTEM_TOOLS=tbsnav-no-such-tool:tbsnav-no-such-package"
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+    result = subprocess.run([*command, missing], capture_output=True, text=True, timeout=60, check=False, env=env)
+    assert result.returncode != 0
+    assert "the tests need tbsnav-no-such-package" in result.stderr
+    assert "apt-get install -y tbsnav-no-such-package" in result.stderr and "E:" not in result.stderr

@@ -164,7 +164,9 @@ def test_without_root_make_names_the_missing_packages_and_installs_nothing(tmp_p
     command = [runuser, "-u", "nobody", "--", "make", "-s", "-C", str(REPO), "system-tools"]
     missing = "SYSTEM_TOOLS=tbsnav-no-such-tool:tbsnav-no-such-package"
     env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
-    result = subprocess.run([*command, missing], capture_output=True, text=True, timeout=60, check=False, env=env)
+    result = subprocess.run(
+        [*command, missing], capture_output=True, text=True, timeout=60, check=False, env=env
+    )
     assert result.returncode != 0
     assert "the tests need tbsnav-no-such-package" in result.stderr
     assert "apt-get install -y tbsnav-no-such-package" in result.stderr and "E:" not in result.stderr

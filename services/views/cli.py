@@ -6,10 +6,11 @@ import argparse
 import asyncio
 import os
 import sys
+import threading
 import time
 from typing import TYPE_CHECKING
 
-from common import stopping
+from common import messages, stopping
 from common.bus import (
     DEFAULT_SEARCH_TIMEOUT_S,
     add_zenoh_arguments,
@@ -32,23 +33,63 @@ TOKEN_VARIABLE = "TBSNAV_CONSOLE_TOKEN"
 _STOP_POLL_S = 0.1
 """How often a view's main loop looks whether a stop was asked for."""
 
+_RETRY_S = 0.5
+"""How often a view that found no router tries again."""
 
-def _session(
-    program: str, args: argparse.Namespace
-) -> tuple[zenoh.Session | None, Keys | None, str | None, int]:
-    """The session, keys and router (in words) of the flags, or ``None`` and the exit status after one
-    line on stderr."""
+
+def _config(program: str, args: argparse.Namespace) -> tuple[Keys, zenoh.Config] | None:
+    """The keys and Zenoh configuration of the flags, or ``None`` after one line on stderr (exit 2)."""
     try:
-        keys = Keys(args.robot)
-        conf = zenoh_config(args)
+        return Keys(args.robot), zenoh_config(args)
     except ValueError as error:
         print(f"tbsnav {program}: {error}", file=sys.stderr)
-        return None, None, None, 2
-    try:
-        return open_session(conf), keys, connect_description(conf), 0
-    except ConnectionError as error:
-        print(f"tbsnav {program}: {error}", file=sys.stderr)
-        return None, None, None, 1
+        return None
+
+
+def _session_when_up(program: str, conf: zenoh.Config, stop: threading.Event) -> zenoh.Session | None:
+    """A session, once the router is up: a view may start before the system (a script, a service manager
+    starting both), so it waits, saying so once, instead of exiting. ``None`` when stopped meanwhile.
+
+    Once open, Zenoh's client reconnects by itself when the router restarts, and
+    the subscriptions and liveliness watches carry on.
+    """
+    waiting = False
+    while not stop.is_set():
+        try:
+            session = open_session(conf)
+        except ConnectionError as error:
+            if not waiting:
+                print(f"tbsnav {program}: waiting for the system ({error})", file=sys.stderr, flush=True)
+                waiting = True
+            stop.wait(_RETRY_S)
+            continue
+        if waiting:
+            print(f"tbsnav {program}: connected to {connect_description(conf) or 'the system'}", flush=True)
+        return session
+    return None
+
+
+class _NotConnected:
+    """The console's bus until the router is reached: commands are answered, saying the system is down."""
+
+    def __init__(self, via: str | None) -> None:
+        self.via = via or "the configured router"
+
+    def _why(self) -> str:
+        return f"the system is not reachable yet: no router at {self.via} (start it with `tbsnav up`)"
+
+    def send(self, text: str, client: str) -> messages.CommandReply:
+        from common.codec import now_ns
+
+        return messages.CommandReply(
+            stamp_ns=now_ns(), source="console", status="error", message=self._why(), command_id="", text=text
+        )
+
+    def cost_map(self, request: messages.CostMapRequest) -> messages.CostMap:
+        raise ConnectionError(self._why())
+
+    def stop(self, client: str) -> None:
+        raise ConnectionError(self._why())
 
 
 def console(args: argparse.Namespace) -> int:
@@ -62,37 +103,27 @@ def console(args: argparse.Namespace) -> int:
     except ValueError as error:
         print(f"tbsnav console: {error}", file=sys.stderr)
         return 2
-    session, keys, via, status = _session("console", args)
-    if session is None or keys is None:
-        return status
-    with session:
-        return asyncio.run(
-            _serve_console(
-                session, keys, settings, timeout=args.timeout, search_timeout=args.search_timeout, via=via
-            )
-        )
+    found = _config("console", args)
+    if found is None:
+        return 2
+    keys, conf = found
+    return asyncio.run(
+        _serve_console(conf, keys, settings, timeout=args.timeout, search_timeout=args.search_timeout)
+    )
 
 
 async def _serve_console(
-    session: zenoh.Session,
-    keys: Keys,
-    settings: object,
-    *,
-    timeout: float,
-    search_timeout: float,
-    via: str | None,
+    conf: zenoh.Config, keys: Keys, settings: object, *, timeout: float, search_timeout: float
 ) -> int:
+    """Serve the page at once, the system shown as down until the router is reached; then the live link."""
     from services.views.console import SOURCE, Console, ConsoleSettings
     from services.views.link import ViewLink
     from services.views.state import ViewState
 
     assert isinstance(settings, ConsoleSettings)
+    via = connect_description(conf)
     state = ViewState(keys.robot, [service.name for service in load_system().required])
-    view = Console(state, settings)
-    link = ViewLink(
-        session, keys, SOURCE, view.deliver, timeout=timeout, search_timeout=search_timeout, via=via
-    )
-    view.bus = link
+    view = Console(state, settings, bus=_NotConnected(via))
     try:
         await view.start()
     except OSError as error:
@@ -104,14 +135,24 @@ async def _serve_console(
         await view.stop()
         return 1
     stop = stopping.flag_on_signal()
-    try:
-        await asyncio.get_running_loop().run_in_executor(None, link.start)
-        print(f"tbsnav console: open {view.url()}   (robot {keys.robot}; Ctrl-C stops)", flush=True)
-        while not stop.is_set():
-            await asyncio.sleep(_STOP_POLL_S)
-    finally:
-        link.close()
+    loop = asyncio.get_running_loop()
+    print(f"tbsnav console: open {view.url()}   (robot {keys.robot}; Ctrl-C stops)", flush=True)
+    session = await loop.run_in_executor(None, _session_when_up, "console", conf, stop)
+    if session is None:
         await view.stop()
+        return 0
+    with session:
+        link = ViewLink(
+            session, keys, SOURCE, view.deliver, timeout=timeout, search_timeout=search_timeout, via=via
+        )
+        view.bus = link
+        try:
+            await loop.run_in_executor(None, link.start)
+            while not stop.is_set():
+                await asyncio.sleep(_STOP_POLL_S)
+        finally:
+            link.close()
+            await view.stop()
     return 0
 
 
@@ -121,9 +162,15 @@ def foxglove(args: argparse.Namespace) -> int:
     from services.views.foxglove_bridge import FoxgloveBridge
 
     configure_logging(args.log_level)
-    session, keys, via, status = _session("foxglove", args)
-    if session is None or keys is None:
-        return status
+    found = _config("foxglove", args)
+    if found is None:
+        return 2
+    keys, conf = found
+    via = connect_description(conf)
+    stop = stopping.flag_on_signal()
+    session = _session_when_up("foxglove", conf, stop)
+    if session is None:
+        return 0
     with session:
         offer = args.command_service or is_loopback(args.host)
         if not offer:
@@ -139,7 +186,6 @@ def foxglove(args: argparse.Namespace) -> int:
             print(f"tbsnav foxglove: cannot listen on {args.host}:{args.port}: {error}", file=sys.stderr)
             bridge.stop()
             return 1
-        stop = stopping.flag_on_signal()
         try:
             if args.layout:
                 try:

@@ -9,7 +9,9 @@ __all__ = [
     "HIGHLIGHT_EDGE",
     "LABEL_COLOURS",
     "PATH_COLOUR",
+    "SHADED_SHARE",
     "UNKNOWN_COLOUR",
+    "goal_shade",
     "heat",
     "is_terrain",
     "label_colour",
@@ -60,6 +62,22 @@ def rgb(hex_colour: str) -> tuple[float, float, float]:
     """A ``#rrggbb`` colour as red, green and blue in [0, 1]."""
     value = int(hex_colour.lstrip("#"), 16)
     return (value >> 16) / 255, ((value >> 8) & 0xFF) / 255, (value & 0xFF) / 255
+
+
+SHADED_SHARE = 0.1
+"""A candidate is shaded only when its probability is at least this share of the most probable one's.
+
+Below it the robot all but rules the object out (building 9 at p = 0.005 beside cars at 0.2), and a
+shade, even a faint yellow one over a building's red, would draw the eye to it as if it counted.
+"""
+
+
+def goal_shade(probability: float, top: float) -> tuple[float, float, float, float] | None:
+    """The shade of a candidate of the goal distribution (:func:`heat`), or ``None`` when it is below
+    :data:`SHADED_SHARE` of the most probable candidate's ``top``: not worth showing."""
+    if not top > 0 or probability < SHADED_SHARE * top:
+        return None
+    return heat(probability / top)
 
 
 def heat(share: float) -> tuple[float, float, float, float]:

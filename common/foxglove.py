@@ -44,7 +44,7 @@ from foxglove.messages import (
 )
 
 from common import messages
-from common.colours import PATH_COLOUR, heat, label_colour, rgb
+from common.colours import PATH_COLOUR, goal_shade, label_colour, rgb
 from common.geometry import to_shapely
 from common.scene import SceneObject
 from common.world import World
@@ -178,8 +178,9 @@ def world_scene(world: World, stamp_ns: int) -> SceneUpdate:
 
 def grounding_scene(message: messages.Grounding, world: World) -> SceneUpdate:
     """The goal distribution on ``world``: each candidate's footprint filled by its heat
-    (:func:`common.colours.heat`) with its probability, "goal 0.62" on the goal, the path landmark
-    outlined in blue; the previous grounding cleared first. Objects not in ``world`` are left out."""
+    (:func:`common.colours.goal_shade`; none when all but ruled out) with its probability, "goal 0.62"
+    on the goal, the path landmark outlined in blue; the previous grounding cleared first. Objects not
+    in ``world`` are left out."""
     stamp = _stamp(message.stamp_ns)
     distribution = [(d.id, d.probability) for d in message.goal_distribution]
     top = max((p for _, p in distribution), default=0.0)
@@ -193,7 +194,10 @@ def grounding_scene(message: messages.Grounding, world: World) -> SceneUpdate:
         anchor = shape.representative_point()
         is_goal = object_id == message.goal.id
         text = f"goal {probability:.2f}" if is_goal else f"{probability:.2f}"
-        r, g, b, a = heat(probability / top if top > 0 else 0.0)
+        shade = goal_shade(probability, top)
+        if shade is None:  # all but ruled out: no shade that would draw the eye (common.colours)
+            continue
+        r, g, b, a = shade
         fill = _fill(shape, Color(r=r, g=g, b=b, a=a))
         label = _text(anchor.x, anchor.y - 0.8, text, 16.0 if is_goal else 12.0)
         entities.append(_entity(stamp, f"goal/{object_id}", triangles=[fill], texts=[label]))

@@ -9,7 +9,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from common import codec, messages
-from common.colours import GOAL_EDGE, HIGHLIGHT_EDGE, PATH_COLOUR, heat, is_terrain, label_colour
+from common.colours import (
+    GOAL_EDGE,
+    HIGHLIGHT_EDGE,
+    PATH_COLOUR,
+    SHADED_SHARE,
+    goal_shade,
+    heat,
+    is_terrain,
+    label_colour,
+)
 from common.foxglove import SHOWN_PROBABILITY
 from common.geometry import centroid
 from common.labels import label_words
@@ -87,9 +96,10 @@ def _pose_update(message: messages.RobotPose) -> Update:
 def _grounding_update(message: messages.Grounding) -> Update:
     top = max((d.probability for d in message.goal_distribution), default=0.0)
     candidates = [
-        {"id": d.id, "probability": d.probability, "fill": _rgba(heat(d.probability / top if top else 0.0))}
+        {"id": d.id, "probability": d.probability, "fill": None if shade is None else _rgba(shade)}
         for d in message.goal_distribution
         if d.probability >= SHOWN_PROBABILITY
+        for shade in [goal_shade(d.probability, top)]
     ]
     landmark = message.path_landmark
     return {
@@ -234,7 +244,12 @@ def legend(world: World | None) -> list[dict[str, str]]:
             label_words(label), {"kind": "label", "text": label_words(label), "colour": label_colour(label)}
         )
     marks = [
-        {"kind": "heat", "text": "goal probability (yellow low, red high)", "colour": _rgba(heat(1.0))},
+        {
+            "kind": "heat",
+            "text": f"goal probability: yellow at {SHADED_SHARE:.0%} of the most likely goal's, red the most "
+            f"likely; under {SHADED_SHARE:.0%} of it, no shade (hover an object for its probability)",
+            "colour": _rgba(heat(1.0)),
+        },
         {"kind": "goal", "text": "chosen goal", "colour": GOAL_EDGE},
         {"kind": "landmark", "text": "path landmark", "colour": HIGHLIGHT_EDGE},
         {"kind": "path", "text": "planned path", "colour": PATH_COLOUR},

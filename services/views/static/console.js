@@ -338,7 +338,8 @@ function draw() {
     const heat = svg("g", { id: "goal-distribution" });
     for (const c of g.candidates) {
       const o = byId.get(c.id);
-      if (o) heat.append(svg("polygon", { class: "candidate-fill", points: pts(o.polygon), fill: c.fill, "data-id": c.id }));
+      // A candidate the robot all but rules out has no fill: its probability is in the object's tooltip.
+      if (o && c.fill) heat.append(svg("polygon", { class: "candidate-fill", points: pts(o.polygon), fill: c.fill, "data-id": c.id }));
     }
     layers.push(heat);
     const marks = svg("g", { id: "marks" });

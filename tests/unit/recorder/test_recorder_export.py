@@ -116,10 +116,15 @@ def test_the_goal_distribution_is_colour_and_the_landmark_an_outline(exported):
     by_id = {e.id: e for e in update.entities}
     goal = grounding.goal
     assert by_id[f"goal/{goal.id}"].texts[0].text == f"goal {goal.probability:.2f}"
+    top = grounding.goal.probability
     shown = [
-        (d.probability, by_id[f"goal/{d.id}"]) for d in grounding.goal_distribution if d.probability >= 0.005
+        (d.probability, by_id[f"goal/{d.id}"])
+        for d in grounding.goal_distribution
+        if d.probability >= 0.1 * top
     ]
     assert len(shown) > 1
+    # A candidate under a tenth of the goal's probability is all but ruled out: not drawn at all.
+    assert not {f"goal/{d.id}" for d in grounding.goal_distribution if d.probability < 0.1 * top} & set(by_id)
     alphas = [entity.triangles[0].color.a for _, entity in shown]
     assert alphas == sorted(alphas, reverse=True) and alphas[0] > alphas[-1]  # the likelier, the stronger
     world = world_from_message(published(KEYS.world).message)

@@ -104,8 +104,25 @@ def test_a_grounding_shades_its_likely_candidates_most_for_the_most_probable():
     shown = [c["id"] for c in update["candidates"]]
     assert shown == [d.id for d in grounding.goal_distribution if d.probability >= SHOWN_PROBABILITY]
     assert shown[0] == grounding.goal.id
-    opacity = [float(c["fill"].rsplit(",", 1)[1].rstrip(")")) for c in update["candidates"]]
+    shaded = [c for c in update["candidates"] if c["fill"] is not None]
+    opacity = [float(c["fill"].rsplit(",", 1)[1].rstrip(")")) for c in shaded]
     assert opacity == sorted(opacity, reverse=True) and opacity[0] == pytest.approx(0.85)
+
+
+def test_a_candidate_the_robot_all_but_rules_out_is_not_shaded():
+    # "navigate to the car": cars near 0.2 each, building 9 at 0.005 (it was shaded orange over its red).
+    grounding = recorded(messages.Grounding)
+    distribution = [
+        messages.ScoredObject(id=id_, probability=p)
+        for id_, p in [("14", 0.22), ("18", 0.20), ("17", 0.16), ("15", 0.05), ("9", 0.005)]
+    ]
+    grounding = msgspec.structs.replace(grounding, goal=distribution[0], goal_distribution=distribution)
+    update = sendable(fresh().take_grounding(grounding))
+    fills = {c["id"]: c["fill"] for c in update["candidates"]}
+    assert fills["9"] is None and fills["14"] is not None and fills["15"] is not None
+    assert all(fill is not None for id_, fill in fills.items() if id_ != "9")
+    (heat,) = [entry for entry in legend(None) if entry["kind"] == "heat"]
+    assert "10%" in heat["text"] and "no shade" in heat["text"]
 
 
 def test_a_plan_is_sent_with_its_path_and_a_grounding_of_another_command_drops_it():

@@ -24,6 +24,7 @@ from services.grounding.footprints import (
     polar,
     relative_gaps,
 )
+from services.grounding.options import FEATURE_SETS
 
 __all__ = [
     "FEATURE_SETS",
@@ -403,29 +404,6 @@ _FEATURES: dict[str, Callable[[PairGeometry], NDArray[np.float64]]] = {
     "cos2_shape": lambda p: p.cos2_shape,
     "sin2_shape": lambda p: p.sin2_shape,
 }
-
-FEATURE_SETS: dict[str, tuple[str, ...]] = {
-    "paper": ("distance", "sin", "cos"),
-    "extended": ("distance", "sin", "cos", "edge_distance", "log_edge_distance", "sin_extent", "cos_extent"),
-    "relative": (
-        "sin",
-        "cos",
-        "sin_shape",
-        "cos_shape",
-        "size_gap",
-        "log_size_gap",
-        "context_gap",
-        "log_context_gap",
-        "far_gap",
-        "cos2",
-        "sin2",
-        "cos2_shape",
-        "sin2_shape",
-    ),
-}
-"""Named feature sets: ``paper`` is Sec. V-B's; ``extended`` adds footprint distances and façade angles;
-``relative`` has no length in metres at all (gaps to the footprint in units of the objects' sizes and of
-the candidates' spread, angles to the view or façade axis), so that it grounds alike at any scale."""
 
 
 def feature_matrix(pairs: PairGeometry, names: Sequence[str]) -> NDArray[np.float64]:

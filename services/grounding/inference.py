@@ -24,6 +24,7 @@ from common.tbs.ast import And, Command, Constraint, Goal, Leaf, Not, constraint
 from common.world import World, pose_record
 from services.grounding.features import WorldGeometry, pair_geometry, world_geometry
 from services.grounding.labels import BUILDING, LabelPosteriors, label_posteriors
+from services.grounding.options import COMPOSITIONS, DEFAULT_ALPHA
 from services.grounding.relations import (
     RelationWeights,
     applicability,
@@ -62,9 +63,6 @@ class PathCostUnavailable(RuntimeError):
     """Raised by a path-cost function that cannot answer now; grounding then goes on without the factor."""
 
 
-COMPOSITIONS = ("graded", "paper")
-"""How constraint trees are combined (see :class:`GroundingSettings`)."""
-
 ACCEPTANCE_CLIP = 1e-9
 """Acceptabilities are kept this far from 0 and 1, so that the odds of a sure relation stay finite."""
 
@@ -80,7 +78,7 @@ class GroundingSettings:
     """Mass of a command symbol that no object carries, in each labelled object's distribution (Sec. V-B)."""
     building_threshold: float = 0.5
     """P_o(Building) above which a reference gets the PCA-axis and nearest-vertex features."""
-    alpha: float = 0.4
+    alpha: float = DEFAULT_ALPHA
     """Weight of the path-cost factor exp(-alpha c'_ij); c' is 0 for the cheapest candidate pair, 1 for the
     dearest, so the factor changes no ratio of probabilities by more than e^alpha: it breaks near-ties."""
     path_cost: bool = True

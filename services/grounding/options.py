@@ -3,13 +3,56 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 from common.errors import UserError
-from services.grounding.features import FEATURE_SETS
-from services.grounding.inference import COMPOSITIONS, GroundingSettings
-from services.grounding.relations import DEFAULT_FEATURE_SET
 
-__all__ = ["add_grounding_arguments", "settings_from_arguments"]
+if TYPE_CHECKING:
+    from services.grounding.inference import GroundingSettings
+
+__all__ = [
+    "COMPOSITIONS",
+    "DEFAULT_ALPHA",
+    "DEFAULT_FEATURE_SET",
+    "FEATURE_SETS",
+    "add_grounding_arguments",
+    "settings_from_arguments",
+]
+
+# The choices and defaults the flags offer live here, in a module that loads nothing heavy, so that
+# `tbsnav ground --help` answers at once; the grounding core takes them from here.
+
+FEATURE_SETS: dict[str, tuple[str, ...]] = {
+    "paper": ("distance", "sin", "cos"),
+    "extended": ("distance", "sin", "cos", "edge_distance", "log_edge_distance", "sin_extent", "cos_extent"),
+    "relative": (
+        "sin",
+        "cos",
+        "sin_shape",
+        "cos_shape",
+        "size_gap",
+        "log_size_gap",
+        "context_gap",
+        "log_context_gap",
+        "far_gap",
+        "cos2",
+        "sin2",
+        "cos2_shape",
+        "sin2_shape",
+    ),
+}
+"""Named feature sets: ``paper`` is Sec. V-B's; ``extended`` adds footprint distances and façade angles;
+``relative`` has no length in metres at all (gaps to the footprint in units of the objects' sizes and of
+the candidates' spread, angles to the view or façade axis), so that it grounds alike at any scale."""
+
+DEFAULT_FEATURE_SET = "relative"
+"""The feature set of the weights grounding uses unless told otherwise (see docs/grounding.md)."""
+
+COMPOSITIONS = ("graded", "paper")
+"""How constraint trees are combined (see :class:`~services.grounding.inference.GroundingSettings`)."""
+
+DEFAULT_ALPHA = 0.4
+"""Weight of the path-cost factor (``GroundingSettings.alpha``)."""
 
 
 def add_grounding_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,12 +82,14 @@ def add_grounding_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         metavar="X",
         help="how much a candidate's path cost counts against it, 0 (not at all) and up "
-        f"(default {GroundingSettings.alpha})",
+        f"(default {DEFAULT_ALPHA})",
     )
 
 
 def settings_from_arguments(args: argparse.Namespace) -> GroundingSettings:
     """The grounding settings the flags of :func:`add_grounding_arguments` ask for."""
+    from services.grounding.inference import GroundingSettings
+
     changes: dict[str, object] = {}
     if args.no_path_cost:
         changes["path_cost"] = False

@@ -17,6 +17,7 @@ from scipy.special import expit
 from common.errors import UserError
 from common.system import DEPLOY_DIR
 from services.grounding.features import FEATURE_SETS, PairGeometry, linear_scores
+from services.grounding.options import DEFAULT_FEATURE_SET
 
 __all__ = [
     "DEFAULT_FEATURE_SET",
@@ -41,8 +42,6 @@ __all__ = [
     "weights_to_json",
 ]
 
-DEFAULT_FEATURE_SET = "relative"
-"""The feature set of the weights grounding uses unless told otherwise (see docs/grounding.md)."""
 
 WEIGHTS_FORMAT = "tbsnav.relation-weights/1"
 """The ``format`` field of a weights file."""

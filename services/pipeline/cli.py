@@ -8,12 +8,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from common.scene import Scene, default_scene, load_scene
-from common.world import world_from_scene
-from services.grounding.inference import GroundingResult
 from services.grounding.options import add_grounding_arguments, settings_from_arguments
-from services.grounding.relations import resolve_weights
-from services.pipeline.chain import PlannedCommand, ground_text, plan_text
 from services.planning.options import (
     add_planner_arguments,
     add_view_arguments,
@@ -23,6 +18,12 @@ from services.planning.options import (
 
 if TYPE_CHECKING:
     from common.commands import Commands
+    from common.scene import Scene
+    from services.grounding.inference import GroundingResult
+    from services.pipeline.chain import PlannedCommand
+
+# The parsers load nothing heavy (numpy, numba, shapely): `--help` and a wrong flag answer at once; the
+# cores are imported when a command runs.
 
 __all__ = ["add_command_arguments", "format_grounding", "format_plan", "register", "scene_from_arguments"]
 
@@ -80,10 +81,16 @@ def _warning_lines(result: GroundingResult) -> list[str]:
 
 def scene_from_arguments(args: argparse.Namespace) -> Scene:
     """The scene of ``--scene``, or the embedded default scene."""
+    from common.scene import default_scene, load_scene
+
     return load_scene(args.scene) if args.scene else default_scene()
 
 
 def _run_ground(args: argparse.Namespace) -> int:
+    from common.world import world_from_scene
+    from services.grounding.relations import resolve_weights
+    from services.pipeline.chain import ground_text
+
     scene = scene_from_arguments(args)
     result = ground_text(
         args.text,
@@ -97,6 +104,10 @@ def _run_ground(args: argparse.Namespace) -> int:
 
 
 def _run_plan(args: argparse.Namespace) -> int:
+    from common.world import world_from_scene
+    from services.grounding.relations import resolve_weights
+    from services.pipeline.chain import plan_text
+
     scene = scene_from_arguments(args)
     world = world_from_scene(scene)
     planner = planner_from_arguments(args)

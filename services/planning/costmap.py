@@ -27,6 +27,7 @@ from services.planning.grid import (
     local_field,
     narrowed,
 )
+from services.planning.options import DEFAULT_RESOLUTION_M, DEFAULT_ROBOT_RADIUS_M
 
 __all__ = [
     "AWAY_DISTANCE_M",
@@ -44,11 +45,6 @@ __all__ = [
     "label_probability",
 ]
 
-DEFAULT_RESOLUTION_M = 0.5
-"""Side of a grid cell."""
-
-DEFAULT_ROBOT_RADIUS_M = 0.4
-"""Clearance kept from every obstacle (the robot's radius)."""
 
 AWAY_DISTANCE_M = 6.0
 """How far from its object a goal given as ``away`` from it is reached."""

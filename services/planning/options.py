@@ -3,10 +3,23 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
-from services.planning.costmap import DEFAULT_RESOLUTION_M, DEFAULT_ROBOT_RADIUS_M, PlanningConfig
-from services.planning.planner import Planner
-from services.planning.vantage import DEFAULT_STANDOFF_M, ViewConfig
+if TYPE_CHECKING:
+    from services.planning.planner import Planner
+    from services.planning.vantage import ViewConfig
+
+# The defaults the flags offer live here, in a module that loads nothing heavy, so that
+# `tbsnav plan --help` answers at once; the planning core takes them from here.
+
+DEFAULT_RESOLUTION_M = 0.5
+"""Side of a grid cell."""
+
+DEFAULT_ROBOT_RADIUS_M = 0.4
+"""Clearance kept from every obstacle (the robot's radius)."""
+
+DEFAULT_STANDOFF_M = 4.0
+"""How far from the target's outline a vantage pose may stand, unless told otherwise."""
 
 __all__ = [
     "add_planner_arguments",
@@ -36,6 +49,9 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
 
 def planner_from_arguments(args: argparse.Namespace) -> Planner:
     """The planner those flags describe; a bad value raises a ``PlanningError`` (a user error)."""
+    from services.planning.costmap import PlanningConfig
+    from services.planning.planner import Planner
+
     return Planner(PlanningConfig(args.resolution, args.radius))
 
 
@@ -53,4 +69,6 @@ def add_view_arguments(parser: argparse.ArgumentParser) -> None:
 
 def view_config_from_arguments(args: argparse.Namespace) -> ViewConfig:
     """The view settings of those flags; a bad value raises a ``PlanningError`` (a user error)."""
+    from services.planning.vantage import ViewConfig
+
     return ViewConfig(standoff_m=getattr(args, "standoff", DEFAULT_STANDOFF_M))

@@ -20,6 +20,7 @@ from services.planning.costmap import describe, is_obstacle
 from services.planning.errors import NoPathError, PlanningError
 from services.planning.grid import Grid
 from services.planning.modes import terms_for
+from services.planning.options import DEFAULT_STANDOFF_M
 from services.planning.planner import CostField, PlannedPath, Planner, check_route
 
 __all__ = [
@@ -34,8 +35,6 @@ __all__ = [
     "straight_approach",
 ]
 
-DEFAULT_STANDOFF_M = 4.0
-"""How far from the target's outline a vantage pose may stand, unless told otherwise."""
 
 VIEW_TOLERANCE = 0.1
 """A pose whose view is within this share of the best view counts as seeing as well; the cheapest wins."""

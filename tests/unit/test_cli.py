@@ -123,3 +123,37 @@ def test_only_a_service_that_asks_at_start_has_a_start_timeout(capsys):
         main(["record", "--start-timeout", "5"])
     assert refused.value.code == 2
     assert "unrecognized arguments: --start-timeout 5" in capsys.readouterr().err
+
+
+HEAVY = ("numpy", "numba", "shapely", "zenoh", "scipy")
+"""What a parser must not load: help and a wrong flag answer at once (the speed is measured in bench/)."""
+
+LIGHT_PARSERS = [("parse",), ("ground",), ("plan",), ("deploy",), ("deploy", "share"), ("recording", "info")]
+"""The subcommands whose parsers load none of :data:`HEAVY` (the others still do; see docs/testing.md)."""
+
+_LOADED = """
+import sys
+from services.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit:
+    pass
+print(" ".join(name for name in {heavy!r} if name in sys.modules))
+"""
+
+
+@pytest.mark.parametrize("line", LIGHT_PARSERS, ids=" ".join)
+@pytest.mark.parametrize("ending", [["--help"], ["--no-such-flag"]], ids=["help", "bad flag"])
+def test_help_and_a_wrong_flag_load_nothing_heavy(line, ending):
+    import subprocess
+    import sys
+
+    from support import REPO
+
+    code = _LOADED.format(heavy=HEAVY)
+    result = subprocess.run(
+        [sys.executable, "-c", code, *line, *ending], cwd=REPO, capture_output=True, text=True, check=False
+    )
+    loaded = result.stdout.strip().splitlines()[-1] if result.stdout.strip() else ""
+    assert not set(loaded.split()) & set(HEAVY), f"tbsnav {' '.join(line)} {ending[0]} loads {loaded}"
+    assert ending == ["--help"] or "error:" in result.stderr.splitlines()[-1]

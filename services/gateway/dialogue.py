@@ -269,7 +269,7 @@ def looks_like_a_choice(text: str) -> bool:
 
 
 NO_QUESTION = (
-    'there is no question to answer: {text!r} would answer one ("Which car do you mean?"), and none '
+    'there is no question to answer: {text} would answer one ("Which car do you mean?"), and none '
     "is open{expired}. Type a command, e.g. navigate to the car"
 )
 """The reply to a bare answer when no clarify reply is waiting for one."""
@@ -396,7 +396,7 @@ class Conversation:
                 self.clarifications[client] = clarification
                 count = len(clarification.candidates)
                 message = (
-                    f"{_shown(text.strip())!r} is none of the choices: answer 1 to {count} or an object id"
+                    f"{_shown(text.strip())} is none of the choices: answer 1 to {count} or an object id"
                 )
             else:
                 expired = "" if clarification is None else " (the last one expired)"

@@ -352,6 +352,7 @@ def test_an_answer_with_no_question_open_says_there_is_no_question(text):
     reply = talk.receive(text, "c1", now=0.0)
     assert isinstance(reply, Reply) and reply.message.status == "error"
     assert "no question to answer" in reply.message.message and "syntax error" not in reply.message.message
+    assert f"{text!r} would answer one" in reply.message.message  # quoted once
 
 
 def test_an_answer_after_the_question_expired_says_so():

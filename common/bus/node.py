@@ -16,11 +16,9 @@ from common.keys import Keys
 from common.messages import Message
 from common.system import DeclarationError, Endpoint, Participant, load_system
 from common.tbs import is_search
+from common.zenoh_flags import DEFAULT_SEARCH_TIMEOUT_S
 
 __all__ = ["DEFAULT_SEARCH_TIMEOUT_S", "Node"]
-
-DEFAULT_SEARCH_TIMEOUT_S = 930.0
-"""How long a client waits for a search's answer (a little longer than the gateway's search deadline)."""
 
 
 class Node:

@@ -9,15 +9,9 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from common.bus import (
-    add_zenoh_arguments,
-    configure_logging,
-    connect_description,
-    open_session,
-    zenoh_config,
-)
 from common.keys import Keys
 from common.system import load_system
+from common.zenoh_flags import add_zenoh_arguments
 
 if TYPE_CHECKING:
     from common.commands import Commands
@@ -27,6 +21,7 @@ if TYPE_CHECKING:
 def chat(args: argparse.Namespace) -> int:
     """``tbsnav chat``: interactive, or ``--send TEXT`` (repeatable) or ``--stdin`` (lines of standard input)
     printing each reply as one JSON line."""
+    from common.bus import configure_logging, connect_description, open_session, zenoh_config
     from services.gateway.chat import ChatClient, ChatSession, reply_json
 
     configure_logging(args.log_level if args.log_level != "info" else "warning")

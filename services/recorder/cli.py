@@ -254,7 +254,7 @@ def register(commands: Commands) -> None:
     _add_keys(parser, "replay")
     parser.add_argument("--loop", action="store_true", help="start over after the last sample, until Ctrl-C")
     if commands.wanted == "replay":  # Zenoh is loaded only to replay, never to look into a recording
-        from common.bus import add_zenoh_arguments
+        from common.zenoh_flags import add_zenoh_arguments
 
         add_zenoh_arguments(
             parser,

@@ -10,22 +10,19 @@ import threading
 import time
 from typing import TYPE_CHECKING
 
-from common import messages, stopping
-from common.bus import (
-    DEFAULT_SEARCH_TIMEOUT_S,
-    add_zenoh_arguments,
-    configure_logging,
-    connect_description,
-    open_session,
-    zenoh_config,
-)
+from common import stopping
 from common.keys import Keys
 from common.system import load_system
+from common.zenoh_flags import DEFAULT_SEARCH_TIMEOUT_S, add_zenoh_arguments
 
 if TYPE_CHECKING:
     import zenoh
 
+    from common import messages
     from common.commands import Commands
+
+# The parsers load neither Zenoh nor numpy: `--help` and a wrong flag answer at once; the bus is loaded
+# when a view runs.
 
 TOKEN_VARIABLE = "TBSNAV_CONSOLE_TOKEN"
 """The environment variable that may hold the console's token instead of ``--token``."""
@@ -39,6 +36,8 @@ _RETRY_S = 0.5
 
 def _config(program: str, args: argparse.Namespace) -> tuple[Keys, zenoh.Config] | None:
     """The keys and Zenoh configuration of the flags, or ``None`` after one line on stderr (exit 2)."""
+    from common.bus import zenoh_config
+
     try:
         return Keys(args.robot), zenoh_config(args)
     except ValueError as error:
@@ -53,6 +52,8 @@ def _session_when_up(program: str, conf: zenoh.Config, stop: threading.Event) ->
     Once open, Zenoh's client reconnects by itself when the router restarts, and
     the subscriptions and liveliness watches carry on.
     """
+    from common.bus import connect_description, open_session
+
     waiting = False
     while not stop.is_set():
         try:
@@ -79,6 +80,7 @@ class _NotConnected:
         return f"the system is not reachable yet: no router at {self.via} (start it with `tbsnav up`)"
 
     def send(self, text: str, client: str) -> messages.CommandReply:
+        from common import messages
         from common.codec import now_ns
 
         return messages.CommandReply(
@@ -94,6 +96,7 @@ class _NotConnected:
 
 def console(args: argparse.Namespace) -> int:
     """``tbsnav console``: serve the web console until Ctrl-C (SIGINT, SIGTERM: exit 0)."""
+    from common.bus import configure_logging
     from services.views.console import ConsoleSettings
 
     configure_logging(args.log_level)
@@ -116,6 +119,7 @@ async def _serve_console(
     conf: zenoh.Config, keys: Keys, settings: object, *, timeout: float, search_timeout: float
 ) -> int:
     """Serve the page at once, the system shown as down until the router is reached; then the live link."""
+    from common.bus import connect_description
     from services.views.console import SOURCE, Console, ConsoleSettings
     from services.views.link import ViewLink
     from services.views.state import ViewState
@@ -158,6 +162,7 @@ async def _serve_console(
 
 def foxglove(args: argparse.Namespace) -> int:
     """``tbsnav foxglove``: serve the live Foxglove bridge until Ctrl-C (SIGINT, SIGTERM: exit 0)."""
+    from common.bus import configure_logging, connect_description
     from services.views.console import is_loopback
     from services.views.foxglove_bridge import FoxgloveBridge
 

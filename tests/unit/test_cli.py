@@ -128,7 +128,18 @@ def test_only_a_service_that_asks_at_start_has_a_start_timeout(capsys):
 HEAVY = ("numpy", "numba", "shapely", "zenoh", "scipy")
 """What a parser must not load: help and a wrong flag answer at once (the speed is measured in bench/)."""
 
-LIGHT_PARSERS = [("parse",), ("ground",), ("plan",), ("deploy",), ("deploy", "share"), ("recording", "info")]
+LIGHT_PARSERS = [
+    ("parse",),
+    ("ground",),
+    ("plan",),
+    ("chat",),
+    ("console",),
+    ("foxglove",),
+    ("replay",),
+    ("deploy",),
+    ("deploy", "share"),
+    ("recording", "info"),
+]
 """The subcommands whose parsers load none of :data:`HEAVY` (the others still do; see docs/testing.md)."""
 
 _LOADED = """

@@ -10,22 +10,17 @@ from typing import TYPE_CHECKING
 
 from common.errors import UserError
 from common.tbs import parse
-from services.executive.search import (
-    STRATEGIES,
-    SearchConfig,
-    SearchOutcome,
-    SearchProgress,
-    SimulatedRobot,
-    run_search,
-)
+from services.executive.options import DEFAULT_MAX_STEPS, STRATEGIES
 from services.grounding.options import settings_from_arguments
-from services.grounding.relations import resolve_weights
-from services.perception.sensing import Perceiver
 from services.pipeline.cli import add_command_arguments, scene_from_arguments
 from services.planning.options import add_planner_arguments, planner_from_arguments
 
 if TYPE_CHECKING:
     from common.commands import Commands
+    from services.executive.search import SearchOutcome, SearchProgress
+
+# The parser loads nothing heavy: `--help` and a wrong flag answer at once; the search core loads when
+# a search runs.
 
 __all__ = ["format_search", "register"]
 
@@ -48,6 +43,10 @@ def _thinned(points: Sequence[tuple[float, float]], most: int = 12) -> list[tupl
 
 
 def _run_search(args: argparse.Namespace) -> int:
+    from services.executive.search import SearchConfig, SimulatedRobot, run_search
+    from services.grounding.relations import resolve_weights
+    from services.perception.sensing import Perceiver
+
     scene = scene_from_arguments(args)
     command = parse(args.text)
     if command.action != "search":
@@ -90,9 +89,9 @@ def register(commands: Commands) -> None:
     search.add_argument(
         "--max-steps",
         type=int,
-        default=SearchConfig.max_steps,
+        default=DEFAULT_MAX_STEPS,
         metavar="N",
-        help=f"most legs driven before giving up (default {SearchConfig.max_steps})",
+        help=f"most legs driven before giving up (default {DEFAULT_MAX_STEPS})",
     )
     search.add_argument(
         "--strategy",

@@ -21,6 +21,7 @@ from common.scene import Pose
 from common.tbs.ast import Command, leaves
 from common.visibility import depth_map, in_sight
 from common.world import World
+from services.executive.options import DEFAULT_MAX_STEPS, STRATEGIES
 from services.grounding.inference import GroundingSettings, hypothetical_acceptance
 from services.grounding.labels import label_posteriors
 from services.grounding.relations import RelationWeights
@@ -49,9 +50,6 @@ __all__ = [
     "way_blocked",
 ]
 
-STRATEGIES = ("next-best-view", "centre")
-"""How vantage points are chosen: the next best view, or the baseline (the region's centre, then stop)."""
-
 
 class SearchError(PlanningError):
     """A search that cannot start: a command that is no search, or a region with no room in it."""
@@ -75,7 +73,7 @@ class SearchConfig:
     """A vantage point must bring at least this share of the region's probability into view."""
     leg_m: float = 4.0
     """The robot drives at most this far along a plan before planning again on what it has seen."""
-    max_steps: int = 40
+    max_steps: int = DEFAULT_MAX_STEPS
     """Most legs driven before the search gives up."""
     view: ViewConfig = field(default_factory=ViewConfig)
 

@@ -132,6 +132,7 @@ LIGHT_PARSERS = [
     ("parse",),
     ("ground",),
     ("plan",),
+    ("search",),
     ("chat",),
     ("console",),
     ("foxglove",),

@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from bench.harness import machine_line, measure, table, write_section
+from bench.harness import measure, table, write_section
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -51,8 +51,6 @@ def run() -> str:
     over = [m.name for m in rows[1:] if m.median > GOAL_S]
     body = "\n".join(
         [
-            machine_line(),
-            "",
             table(rows, {m.name: "peer: python -c pass" for m in rows[1:]}),
             "",
             f"Over the goal of {GOAL_S:g} s: {', '.join(over) if over else 'none'}.",

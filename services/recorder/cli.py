@@ -205,18 +205,28 @@ def run_repair(args: argparse.Namespace) -> int:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    """Write the Foxglove copy and say what went into it."""
-    from services.recorder.export import LAYOUT_ATTACHMENT, export_foxglove
-
+    """Write the Foxglove copy (or, with ``--ros2``, the ROS 2 copy) and say what went into it."""
+    if args.ros2 and args.layout:
+        raise UserError("--layout is the Foxglove copy's; a --ros2 copy has none")
     keys = _keys(args.keys)
-    out = Path(args.output) if args.output else _exported_name(Path(args.file))
+    out = Path(args.output) if args.output else _exported_name(Path(args.file), args.ros2)
     with _plain_errors(args.file):
         for target in (out, Path(args.layout) if args.layout else None):
             if target is not None and target.exists() and not args.force:
                 raise FileExistsError(None, None, str(target))
-        report = export_foxglove(args.file, out, keys=keys, overwrite=args.force)
-        if args.layout:
-            Path(args.layout).write_text(report.layout, encoding="utf-8")
+        if args.ros2:
+            from services.recorder.export_ros2 import DefinitionMissing, export_ros2
+
+            try:
+                report = export_ros2(args.file, out, keys=keys, overwrite=args.force, frame=args.frame)
+            except DefinitionMissing as error:
+                raise UserError(str(error)) from None
+        else:
+            from services.recorder.export import export_foxglove
+
+            report = export_foxglove(args.file, out, keys=keys, overwrite=args.force)
+            if args.layout:
+                Path(args.layout).write_text(report.layout, encoding="utf-8")
     written = ", ".join(f"{topic} {count:,}" for topic, count in sorted(report.written.items())) or "nothing"
     skipped = ", ".join(f"{why} {count:,}" for why, count in sorted(report.skipped.items())) or "nothing"
     print(f"tbsnav recording export: read {report.samples:,} samples into {out}")
@@ -224,15 +234,17 @@ def run_export(args: argparse.Namespace) -> int:
     print(f"  left out: {skipped}")
     if args.layout:
         print(f"  layout: {args.layout} (in Foxglove: Layouts → Import from file…)")
-    else:
+    elif not args.ros2:
+        from services.recorder.export import LAYOUT_ATTACHMENT
+
         print(
             f"  layout: inside {out} as the attachment {LAYOUT_ATTACHMENT}; --layout FILE writes it as a file"
         )
     return 0
 
 
-def _exported_name(path: Path) -> Path:
-    return path.with_name(f"{path.stem}.foxglove{path.suffix or '.mcap'}")
+def _exported_name(path: Path, ros2: bool = False) -> Path:
+    return path.with_name(f"{path.stem}.{'ros2' if ros2 else 'foxglove'}{path.suffix or '.mcap'}")
 
 
 def register(commands: Commands) -> None:
@@ -312,7 +324,10 @@ def register(commands: Commands) -> None:
     )
     exported.add_argument("file", metavar="FILE")
     exported.add_argument(
-        "-o", "--output", metavar="FILE", help="the Foxglove MCAP file to write (default NAME.foxglove.mcap)"
+        "-o",
+        "--output",
+        metavar="FILE",
+        help="the MCAP file to write (default NAME.foxglove.mcap beside the recording)",
     )
     exported.add_argument(
         "--layout",
@@ -321,4 +336,17 @@ def register(commands: Commands) -> None:
     )
     _add_keys(exported, "export")
     exported.add_argument("--force", action="store_true", help="overwrite the files written if they exist")
+    exported.add_argument(
+        "--ros2",
+        action="store_true",
+        help="write ROS 2 messages instead (ros2msg schemas: Odometry, Path, PoseStamped, MarkerArray under "
+        "each robot's namespace; default NAME.ros2.mcap), for ros2 bag and Foxglove's ROS views; needs the "
+        "ros2 extra",
+    )
+    exported.add_argument(
+        "--frame",
+        default="map",
+        metavar="ID",
+        help="with --ros2: the map frame id of the messages (default map)",
+    )
     exported.set_defaults(run=run_export)

@@ -151,6 +151,7 @@ class Ros2Bridge(Service):
         parser.add_argument(
             "--frame",
             default=DEFAULT_FRAME,
+            metavar="ID",
             help=f"the map frame id of everything sent (default {DEFAULT_FRAME})",
         )
         parser.add_argument(
@@ -179,6 +180,7 @@ class Ros2Bridge(Service):
             dest="ros_args",
             nargs=argparse.REMAINDER,
             default=[],
+            metavar="ARGS",
             help="ROS's own arguments, last on the line: -r FROM:=TO remaps a topic, -r __ns:=/r1 puts the "
             "node in a robot's namespace, -p NAME:=VALUE sets a parameter",
         )

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.unit
 METAVARS = {
     "FILE", "DIR", "ID", "NAME", "TEXT", "N", "S", "M", "X", "R", "HZ", "DEG", "MB", "ENDPOINT", "HOST",
     "PORT", "EXPR", "TERM", "TOKEN", "KEY:JSON5", "SERVICE=FLAG", "X,Y[,YAW]", "POINTS", "COMMAND",
-    "ACTION", "WHAT",
+    "ACTION", "WHAT", "ARGS",
 }  # fmt: skip
 """The words that name a value, one per kind: a file, a folder, an id, seconds, metres, a count …"""
 

@@ -359,7 +359,11 @@ def register(commands: Commands) -> None:
         help="one judged set (default: the shipped development set and the frozen test set, each reported)",
     )
     parser.add_argument(
-        "--scale", type=float, default=1.0, help="multiply every scene by this factor first (default 1)"
+        "--scale",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="multiply every scene by this factor first (default 1)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object: every case's outcome")
     add_grounding_arguments(parser)

@@ -66,6 +66,7 @@ def _run_service(cls: type[Service], argv: Sequence[str] | None) -> int:
     if not args.start_timeout > 0:
         return fail(ValueError(f"--start-timeout must be positive, got {args.start_timeout:g}"), 2)
     try:
+        cls.check_installed()
         keys = Keys(args.robot)
         conf = zenoh_config(args)
     except ValueError as error:

@@ -141,6 +141,11 @@ class Service(Node):
         """Add the service's own command-line flags; none by default."""
 
     @classmethod
+    def check_installed(cls) -> None:
+        """Raise ``ValueError`` naming what to install when the service cannot run on this machine (an
+        optional extra missing); checked after the flags, so ``--help`` and a wrong flag need nothing."""
+
+    @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:
         """Build the service from parsed flags; override when :meth:`add_arguments` adds any."""
         return cls(session, keys)

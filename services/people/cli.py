@@ -97,7 +97,7 @@ def register(commands: Commands) -> None:
     )
     sub = parser.add_subparsers(dest="study_command", metavar="{new,report,release}", required=True)
     new = sub.add_parser("new", help="make a study file: scenes, commands (planned now), participants' ids")
-    new.add_argument("study", metavar="STUDY", help="the study file to write (e.g. studies/lab.json)")
+    new.add_argument("study", metavar="FILE", help="the study file to write (e.g. studies/lab.json)")
     new.add_argument(
         "--participant",
         action="append",
@@ -118,15 +118,15 @@ def register(commands: Commands) -> None:
         help="a command (repeatable; 'SCENE: text' for a scene other than the first, SCENE its file's name)",
     )
     new.add_argument("--commands", metavar="FILE", help="commands, one a line ('#' comments)")
-    new.add_argument("--name", help="the study's name (default: the file's)")
+    new.add_argument("--name", metavar="NAME", help="the study's name (default: the file's)")
     new.set_defaults(run=_run_new)
 
     rep = sub.add_parser("report", help="print best goal, valid goal, consensus and mode conformity")
-    rep.add_argument("study", metavar="STUDY")
+    rep.add_argument("study", metavar="FILE", help="the study file (made by `tbsnav study new`)")
     rep.add_argument("--json", action="store_true", help="print the report as JSON")
     rep.set_defaults(run=_run_report)
 
     rel = sub.add_parser("release", help="free a participant's id from the device that holds it")
-    rel.add_argument("study", metavar="STUDY")
-    rel.add_argument("participant", metavar="ID")
+    rel.add_argument("study", metavar="FILE", help="the study file (made by `tbsnav study new`)")
+    rel.add_argument("--participant", required=True, metavar="ID", help="the participant's id to free")
     rel.set_defaults(run=_run_release)

@@ -337,7 +337,8 @@ def _claimed(study: Study, participant: str, device: str) -> dict[str, Any]:
     if answers.get("device") not in (None, device):
         raise StudyError(
             f"participant {participant!r} is already answering on another device: each person needs their "
-            f"own id (ask the organiser; `tbsnav study release STUDY {participant}` frees this one)"
+            f"own id (ask the organiser; `tbsnav study release STUDY --participant {participant}` frees "
+            "this one)"
         )
     answers["device"] = device
     return answers

@@ -186,6 +186,16 @@ class Ros2Bridge(Service):
         )
 
     @classmethod
+    def check_installed(cls) -> None:
+        """rclpy comes with the ROS 2 extra, which ``make demo`` does not install."""
+        try:
+            import rclpy  # noqa: F401
+        except ImportError:
+            raise ValueError(
+                "rclpy is not installed; install the ROS 2 extra: pip install -e '.[ros2]'"
+            ) from None
+
+    @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:
         """The bridge from its flags; bad values raise ``ValueError`` (exit 2)."""
         return cls(
@@ -462,18 +472,6 @@ def main(argv: list[str] | None = None) -> int:
     environ = ros_environment()
     if environ is not None:
         os.execve(sys.executable, [sys.executable, "-m", "services.ros2.service", *argv], environ)
-    own_flags = argv[: argv.index("--ros-args")] if "--ros-args" in argv else argv
-    # Help is text about the flags: it needs no ROS 2, so a user can read it before installing the extra.
-    asks_help = bool({"-h", "--help"} & set(own_flags))
-    try:
-        if not asks_help:
-            import rclpy  # noqa: F401
-    except ImportError:
-        print(
-            "tbsnav ros2: rclpy is not installed; install the ROS 2 extra: pip install -e '.[ros2]'",
-            file=sys.stderr,
-        )
-        return 2
     return service_main(Ros2Bridge, argv)
 
 

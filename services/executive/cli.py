@@ -11,23 +11,18 @@ from typing import TYPE_CHECKING
 
 from common.errors import UserError
 from common.tbs import parse
-from services.executive.drive import MAX_STEPS, DriveConfig, DriveOutcome, DriveProgress, run_command
-from services.executive.search import (
-    STRATEGIES,
-    SearchConfig,
-    SearchOutcome,
-    SearchProgress,
-    SimulatedRobot,
-    run_search,
-)
+from services.executive.options import DEFAULT_MAX_STEPS, MAX_DRIVE_STEPS, STRATEGIES
 from services.grounding.options import settings_from_arguments
-from services.grounding.relations import resolve_weights
-from services.perception.sensing import Perceiver
 from services.pipeline.cli import add_command_arguments, scene_from_arguments
 from services.planning.options import add_planner_arguments, planner_from_arguments
 
 if TYPE_CHECKING:
     from common.commands import Commands
+    from services.executive.drive import DriveOutcome, DriveProgress
+    from services.executive.search import SearchOutcome, SearchProgress
+
+# The parser loads nothing heavy: `--help` and a wrong flag answer at once; the search core loads when
+# a search runs.
 
 __all__ = ["format_drive", "format_search", "register"]
 
@@ -52,17 +47,22 @@ def format_drive(outcome: DriveOutcome) -> str:
 
 
 def _steps(text: str) -> int:
-    """``--max-steps``: a whole number of legs in [1, MAX_STEPS]."""
+    """``--max-steps``: a whole number of legs in [1, MAX_DRIVE_STEPS]."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number of legs, got {text!r}") from None
-    if not 1 <= value <= MAX_STEPS:
-        raise argparse.ArgumentTypeError(f"expected 1 to {MAX_STEPS} legs, got {value}")
+    if not 1 <= value <= MAX_DRIVE_STEPS:
+        raise argparse.ArgumentTypeError(f"expected 1 to {MAX_DRIVE_STEPS} legs, got {value}")
     return value
 
 
 def _run_drive(args: argparse.Namespace) -> int:
+    from services.executive.drive import DriveConfig, run_command
+    from services.executive.search import SearchConfig, SimulatedRobot
+    from services.grounding.relations import resolve_weights
+    from services.perception.sensing import Perceiver
+
     scene = scene_from_arguments(args)
     command = parse(args.text)
     config = DriveConfig(search=SearchConfig(max_steps=args.max_steps))
@@ -93,6 +93,10 @@ def _thinned(points: Sequence[tuple[float, float]], most: int = 12) -> list[tupl
 
 
 def _run_search(args: argparse.Namespace) -> int:
+    from services.executive.search import SearchConfig, SimulatedRobot, run_search
+    from services.grounding.relations import resolve_weights
+    from services.perception.sensing import Perceiver
+
     scene = scene_from_arguments(args)
     command = parse(args.text)
     if command.action != "search":
@@ -119,7 +123,7 @@ def _run_search(args: argparse.Namespace) -> int:
 
 
 def register(commands: Commands) -> None:
-    """Add ``tbsnav search``."""
+    """Add ``tbsnav search`` and ``tbsnav drive``."""
     search = commands.add(
         "search",
         description="Search a scene for what a TBS search command names, with simulated sensing (the LADAR "
@@ -129,13 +133,15 @@ def register(commands: Commands) -> None:
     )
     add_command_arguments(search, "search for the person behind the building")
     add_planner_arguments(search)
-    search.add_argument("--seed", type=int, default=0, help="seed of the sensing noise (default: 0)")
+    search.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="seed of the sensing noise (default: 0)"
+    )
     search.add_argument(
         "--max-steps",
         type=int,
-        default=SearchConfig.max_steps,
+        default=DEFAULT_MAX_STEPS,
         metavar="N",
-        help=f"most legs driven before giving up (default {SearchConfig.max_steps})",
+        help=f"most legs driven before giving up (default {DEFAULT_MAX_STEPS})",
     )
     search.add_argument(
         "--strategy",
@@ -159,13 +165,15 @@ def register(commands: Commands) -> None:
     )
     add_command_arguments(drive, "navigate to the car behind the building")
     add_planner_arguments(drive)
-    drive.add_argument("--seed", type=int, default=0, help="seed of the sensing noise (default: 0)")
+    drive.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="seed of the sensing noise (default: 0)"
+    )
     drive.add_argument(
         "--max-steps",
         type=_steps,
-        default=SearchConfig.max_steps,
+        default=DEFAULT_MAX_STEPS,
         metavar="N",
-        help=f"most legs driven, looking and going (1 to {MAX_STEPS}; default {SearchConfig.max_steps})",
+        help=f"most legs driven, looking and going (1 to {MAX_DRIVE_STEPS}; default {DEFAULT_MAX_STEPS})",
     )
     drive.add_argument(
         "--json",

@@ -21,6 +21,7 @@ from common.labels import label_key, label_words
 from common.scene import Pose
 from common.tbs.ast import Command, leaves
 from common.world import World
+from services.executive.options import MAX_DRIVE_STEPS
 from services.executive.search import (
     FoundObject,
     SearchConfig,
@@ -56,7 +57,7 @@ ENDINGS = ("reached", "found", "covered", "not found", "steps", "cancelled")
 """How a driven command ends: at its goal, its search's object found, the place covered with nothing
 found, no goal to be had, out of legs, or cancelled."""
 
-MAX_STEPS = 1000
+MAX_STEPS = MAX_DRIVE_STEPS
 """The most legs a command may be given (each leg is up to a few metres)."""
 
 

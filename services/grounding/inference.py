@@ -36,6 +36,7 @@ from services.grounding.between import between_acceptance, reference_pairs
 from services.grounding.facades import FACADE_RELATIONS, door_sides
 from services.grounding.features import WorldGeometry, pair_geometry, world_geometry
 from services.grounding.labels import BUILDING, LabelPosteriors, label_posteriors
+from services.grounding.options import COMPOSITIONS, DEFAULT_ALPHA
 from services.grounding.proximity import PROJECTIVE, nearest_on_side
 from services.grounding.relations import (
     RelationWeights,
@@ -72,9 +73,6 @@ class GroundingError(UserError):
         super().__init__(message)
 
 
-COMPOSITIONS = ("graded", "paper")
-"""How constraint trees are combined (see :class:`GroundingSettings`)."""
-
 ACCEPTANCE_CLIP = 1e-9
 """Acceptabilities are kept this far from 0 and 1, so that the odds of a sure relation stay finite."""
 
@@ -90,7 +88,7 @@ class GroundingSettings:
     """Mass of a command symbol that no object carries, in each labelled object's distribution (Sec. V-B)."""
     building_threshold: float = 0.5
     """P_o(Building) above which a reference gets the PCA-axis and nearest-vertex features."""
-    alpha: float = 0.4
+    alpha: float = DEFAULT_ALPHA
     """Weight of the path-cost factor exp(-alpha c'_ij); c' is 0 for the cheapest candidate pair, 1 for the
     dearest, so the factor changes no ratio of probabilities by more than e^alpha: it breaks near-ties."""
     path_cost: bool = True

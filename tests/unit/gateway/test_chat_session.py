@@ -27,13 +27,16 @@ class _Gateway:
     def follow_progress(self) -> None:
         pass
 
-    def send(self, text: str) -> messages.CommandReply:
+    def senses(self) -> bool:
+        return False
+
+    def send(self, text: str, *, driven: bool = False) -> messages.CommandReply:
         assert self.answer.wait(10)
         return messages.CommandReply(
             stamp_ns=1, source="gateway", status="ok", message="found a person", command_id="s1", text=text
         )
 
-    def stop(self) -> None:
+    def stop(self, *, home: bool = False) -> None:
         pass
 
 

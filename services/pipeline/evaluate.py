@@ -415,7 +415,9 @@ def register(commands: Commands) -> None:
         help="the robot runs instead: 5 scenes, 10 commands each (5 simple, 5 complex), each driven with "
         "simulated sensing and the robot in the loop, beside the whole world known and the paper's robot",
     )
-    parser.add_argument("--seed", type=int, default=0, help="with --sensed: seed of the sensing noise")
+    parser.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="with --sensed: the sensing noise seed"
+    )
     parser.add_argument(
         "--max-steps",
         type=int,
@@ -425,8 +427,8 @@ def register(commands: Commands) -> None:
     )
     parser.add_argument(
         "--only",
-        metavar="ID|SCENE",
-        help="with --sensed: only the cases whose id starts so, or of that scene",
+        metavar="ID",
+        help="with --sensed: only the cases whose id starts so, or those of the scene so named",
     )
     parser.add_argument(
         "--scale",

@@ -264,6 +264,15 @@ def _in_words(problem: str) -> str:
     return f"{path}: {_said(what)}" if path else _said(what)
 
 
+def _number(text: str) -> str:
+    """A bound as people read it: ``1,000,000``, ``0.5``, ``1e+15``."""
+    try:
+        value = float(text)
+    except ValueError:
+        return text
+    return f"{value:,.15g}" if abs(value) < 1e9 else f"{value:g}"
+
+
 def _said(what: str) -> str:
     expected = _EXPECTED.match(what)
     if expected:
@@ -274,7 +283,7 @@ def _said(what: str) -> str:
         if bound.group("bound").lstrip("-") == _LARGEST:
             return "expected a finite number"
         words = {">=": "at least", "<=": "at most", ">": "above", "<": "below"}[bound.group("op")]
-        return f"expected {_kinds(bound.group('kind'))} {words} {bound.group('bound')}"
+        return f"expected {_kinds(bound.group('kind'))} {words} {_number(bound.group('bound'))}"
     length = _LENGTH.match(what)
     if length:
         kind = length.group("kind")

@@ -258,6 +258,17 @@ class Keys:
             raise ValueError(f"not a liveliness key of {self.prefix}: {key!r}")
         return key[len(head) :]
 
+    def service_from_error(self, key: str) -> str:
+        """The service name of an error key (``…/error/planning``); raises ``ValueError`` for another key.
+
+        The key, which a login may publish on only in its own service's name, says who reports an
+        error; the message's own ``service`` field is only what the sender wrote.
+        """
+        head = f"{self.prefix}/error/"
+        if not key.startswith(head) or "/" in key[len(head) :] or not key[len(head) :]:
+            raise ValueError(f"not an error key of {self.prefix}: {key!r}")
+        return key[len(head) :]
+
     def by_name(self, name: str) -> str:
         """The key of a topic or query by its name in ``deploy/system.toml`` (e.g. ``"world"``)."""
         if name.startswith("_") or name in {"robot", "prefix", "by_name"}:

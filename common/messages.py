@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import abc
 import inspect
+import math
 import numbers
 import sys
 from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
@@ -57,6 +58,7 @@ __all__ = [
     "dec_hook",
     "enc_hook",
     "json_schema",
+    "normal_angle",
     "record_type",
     "schema_of",
     "wire_form",
@@ -66,25 +68,56 @@ __all__ = [
 
 _LARGEST = sys.float_info.max
 
-Finite = Annotated[float, msgspec.Meta(ge=-_LARGEST, le=_LARGEST)]
-"""A finite number: NaN and ±inf fail the bounds (JSON has neither, msgpack has both)."""
-NonNegative = Annotated[float, msgspec.Meta(ge=0, le=_LARGEST)]
-"""A finite number ≥ 0."""
+MAX_COORDINATE_M = 1e6
+"""The largest ``|x|`` or ``|y|`` in metres: 1,000 km from the map's origin is more than any robot's map
+frame, and keeps squares, sums and printed numbers of coordinates small and exact to the millimetre."""
+MAX_ANGLE_RAD = 1e6
+"""The largest ``|yaw|`` taken (radians); every angle is normalised to [-π, π] as it is decoded."""
+MAX_LENGTH_M = 1e8
+"""The longest length in metres (a path, a distance, a standoff): 100,000 km."""
+MAX_COST = 1e15
+"""The largest path or cell cost: costs are metres times a mode's multipliers."""
+MAX_COUNT = 2**63 - 1
+"""The largest count or stamp (a signed 64-bit integer, as every consumer's numpy arithmetic takes)."""
+MAX_MILLISECONDS = 1e12
+"""The largest (or most negative, clocks of two hosts may differ) timing in milliseconds: 30 years."""
+MAX_PATH_COST_GOALS = MAX_OBJECTS
+"""The most goals one path-cost query may ask about (every object of the largest world)."""
+MAX_PATH_COST_LANDMARKS = 32
+"""The most path landmarks one path-cost query may ask about: each costs planning one search over the
+whole grid (grounding asks at most 16)."""
+MAX_PATH_COST_PAIRS = 8192
+"""The most goal × landmark pairs of one path-cost query (grounding asks at most 256 × 16 = 4,096)."""
+MAX_WAYPOINTS = 20_000
+"""The most points of a path (a plan, a drive, a search's route)."""
+_MAX_CELLS = 4_000_000
+"""The most cells of a cost map (planning's grid limit)."""
+
+Coordinate = Annotated[float, msgspec.Meta(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
+"""A coordinate in metres in the map frame, at most :data:`MAX_COORDINATE_M` from the origin."""
+Angle = Annotated[float, msgspec.Meta(ge=-MAX_ANGLE_RAD, le=MAX_ANGLE_RAD)]
+"""An angle in radians; the records normalise it to [-π, π] (:func:`normal_angle`)."""
+NonNegative = Annotated[float, msgspec.Meta(ge=0, le=MAX_LENGTH_M)]
+"""A length in metres, ≥ 0 and at most :data:`MAX_LENGTH_M`."""
+Cost = Annotated[float, msgspec.Meta(ge=0, le=MAX_COST)]
+"""A path's or a cell's cost, ≥ 0 and at most :data:`MAX_COST`."""
+Milliseconds = Annotated[float, msgspec.Meta(ge=-MAX_MILLISECONDS, le=MAX_MILLISECONDS)]
+"""A duration in milliseconds."""
 Probability = Annotated[float, msgspec.Meta(ge=0, le=1.000001)]
 """A probability (the upper bound leaves room for rounding)."""
-Count = Annotated[int, msgspec.Meta(ge=0)]
+Count = Annotated[int, msgspec.Meta(ge=0, le=MAX_COUNT)]
 """A whole number ≥ 0 (a sequence number, a count, nanoseconds)."""
 ObjectId = Annotated[str, msgspec.Meta(min_length=1, max_length=128)]
 """An object's id in the world."""
 CommandId = Annotated[str, msgspec.Meta(min_length=1, max_length=128)]
 """A command's (or a request's) id."""
-Point = Annotated[list[Finite], msgspec.Meta(min_length=2, max_length=2)]
+Point = Annotated[list[Coordinate], msgspec.Meta(min_length=2, max_length=2)]
 """``[x, y]`` in metres, in the map frame."""
 Polygon = Annotated[list[Point], msgspec.Meta(min_length=3, max_length=10_000)]
 """An object's footprint: at least 3 vertices, any winding."""
-Waypoints = Annotated[list[Point], msgspec.Meta(max_length=100_000)]
+Waypoints = Annotated[list[Point], msgspec.Meta(max_length=MAX_WAYPOINTS)]
 """A path as points, from the robot to the goal."""
-Bounds = Annotated[list[Finite], msgspec.Meta(min_length=4, max_length=4)]
+Bounds = Annotated[list[Coordinate], msgspec.Meta(min_length=4, max_length=4)]
 """``[xmin, ymin, xmax, ymax]``: the planning area."""
 LabelName = Annotated[str, msgspec.Meta(min_length=1, max_length=128)]
 """A label's name (``FireHydrant``)."""
@@ -98,6 +131,19 @@ GoalRelation: TypeAlias = Literal["to", ast.Relation]
 """How a goal is reached: ``to`` it, or a spatial relation to it."""
 Source = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
 """The sending service's name."""
+
+
+def normal_angle(angle: float) -> float:
+    """An angle in radians as the same direction in [-π, π]."""
+    return math.remainder(angle, math.tau)
+
+
+def _normalise_yaw(record: Any) -> None:
+    """Normalise a decoded (or built) record's ``yaw`` in place: frozen records are set once, here."""
+    yaw = record.yaw
+    if not -math.pi <= yaw <= math.pi:
+        msgspec.structs.force_setattr(record, "yaw", normal_angle(yaw))
+
 
 # --- the TBS command, as the AST ------------------------------------------------------------
 
@@ -149,9 +195,12 @@ class _Part(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
 class Pose(_Part):
     """A pose in the map frame: metres, yaw in radians from +x."""
 
-    x: Finite
-    y: Finite
-    yaw: Finite
+    x: Coordinate
+    y: Coordinate
+    yaw: Angle
+
+    def __post_init__(self) -> None:
+        _normalise_yaw(self)
 
 
 class WorldObject(_Part):
@@ -186,7 +235,7 @@ class JointEntry(_Part):
     goal: ObjectId
     path_landmark: str | None
     probability: Probability
-    path_cost: Finite | None = None
+    path_cost: Cost | None = None
 
 
 class Explanation(_Part):
@@ -205,7 +254,7 @@ class PathSummary(_Part):
 
     waypoints: Waypoints
     length_m: NonNegative
-    cost: NonNegative
+    cost: Cost
 
 
 class Candidate(_Part):
@@ -214,7 +263,7 @@ class Candidate(_Part):
     ``index`` is the number the person may answer with.
     """
 
-    index: int
+    index: Annotated[int, msgspec.Meta(ge=1, le=100)]
     id: ObjectId
     probability: Probability
     description: str
@@ -273,9 +322,12 @@ class WorldModel(_Stamped, tag=schemas.WORLD_MODEL, kw_only=True):
 class RobotPose(_Stamped, tag=schemas.ROBOT_POSE, kw_only=True):
     """The robot's pose in the map frame (metres, yaw in radians from +x)."""
 
-    x: Finite
-    y: Finite
-    yaw: Finite
+    x: Coordinate
+    y: Coordinate
+    yaw: Angle
+
+    def __post_init__(self) -> None:
+        _normalise_yaw(self)
 
 
 class DriveRequest(_Stamped, tag=schemas.DRIVE_REQUEST, kw_only=True):
@@ -394,8 +446,8 @@ class PathCostRequest(_Stamped, tag=schemas.PATH_COST_REQUEST, kw_only=True):
     """
 
     request_id: CommandId
-    goals: Annotated[list[ObjectId], msgspec.Meta(min_length=1, max_length=100_000)]
-    landmarks: Annotated[list[ObjectId], msgspec.Meta(max_length=100_000)]
+    goals: Annotated[list[ObjectId], msgspec.Meta(min_length=1, max_length=MAX_PATH_COST_GOALS)]
+    landmarks: Annotated[list[ObjectId], msgspec.Meta(max_length=MAX_PATH_COST_LANDMARKS)]
     mode: SimpleMode
     path_relation: ast.Relation | None
     goal_relation: GoalRelation = "to"
@@ -409,6 +461,15 @@ class PathCostRequest(_Stamped, tag=schemas.PATH_COST_REQUEST, kw_only=True):
         ),
     ] = None
 
+    def __post_init__(self) -> None:
+        # Refused as it is decoded, before planning runs one search per landmark for a query too big.
+        pairs = len(self.goals) * max(1, len(self.landmarks))
+        if pairs > MAX_PATH_COST_PAIRS:
+            raise ValueError(
+                f"{len(self.goals):,} goals × {len(self.landmarks):,} landmarks = {pairs:,} pairs, "
+                f"more than the {MAX_PATH_COST_PAIRS:,} one query may ask"
+            )
+
 
 class PathCostReply(_Stamped, tag=schemas.PATH_COST_REPLY, kw_only=True):
     """Path costs c_ij: one row per goal, one column per landmark (one column when there is none);
@@ -418,7 +479,7 @@ class PathCostReply(_Stamped, tag=schemas.PATH_COST_REPLY, kw_only=True):
     """
 
     request_id: CommandId
-    costs: Annotated[list[list[Finite | None]], msgspec.Meta(max_length=100_000)]
+    costs: Annotated[list[list[Cost | None]], msgspec.Meta(max_length=MAX_PATH_COST_GOALS)]
     world_seq: Count
 
 
@@ -437,7 +498,7 @@ class Plan(_Stamped, tag=schemas.PLAN, kw_only=True):
     terms: Annotated[list[str], msgspec.Meta(max_length=16)]
     waypoints: Waypoints
     length_m: NonNegative
-    cost: NonNegative
+    cost: Cost
     planner: str = ""
     world_seq: Count = 0
     replanned: Annotated[
@@ -470,11 +531,17 @@ class CostMap(_Stamped, tag=schemas.COST_MAP, kw_only=True):
 
     request_id: CommandId
     origin: Point
-    resolution: Annotated[float, msgspec.Meta(gt=0, le=_LARGEST)]
-    width: Annotated[int, msgspec.Meta(ge=1)]
-    height: Annotated[int, msgspec.Meta(ge=1)]
-    costs: Annotated[list[Finite | None], msgspec.Meta(max_length=4_000_000)]
+    resolution: Annotated[float, msgspec.Meta(gt=0, le=MAX_LENGTH_M)]
+    width: Annotated[int, msgspec.Meta(ge=1, le=_MAX_CELLS)]
+    height: Annotated[int, msgspec.Meta(ge=1, le=_MAX_CELLS)]
+    costs: Annotated[list[Cost | None], msgspec.Meta(max_length=_MAX_CELLS)]
     terms: list[str] = []
+
+    def __post_init__(self) -> None:
+        if self.width * self.height != len(self.costs):
+            raise ValueError(
+                f"costs has {len(self.costs):,} cells, not width × height = {self.width * self.height:,}"
+            )
 
 
 class CommandReply(_Stamped, tag=schemas.COMMAND_REPLY, kw_only=True):
@@ -527,7 +594,7 @@ class CommandReply(_Stamped, tag=schemas.COMMAND_REPLY, kw_only=True):
         ),
     ] = []
     timings_ms: Annotated[
-        dict[str, Finite],
+        dict[str, Milliseconds],
         msgspec.Meta(
             description="Milliseconds: grounding (Command to Grounding stamps), planning (Grounding to Plan "
             "stamps), total (the gateway's time from request to reply)."

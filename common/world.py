@@ -6,15 +6,22 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import msgspec
+import shapely
 
 from common import messages
 from common.codec import now_ns
+from common.geometry import to_shapely
+from common.labels import TERRAIN_LABELS, label_key
 from common.scene import Pose, Scene, SceneError, SceneObject, parse_objects
+
+_TERRAIN = frozenset(label_key(name) for name in TERRAIN_LABELS)
 
 __all__ = [
     "LatestWorld",
     "World",
     "WorldError",
+    "is_obstacle",
+    "obstacle_at",
     "pose_from_message",
     "pose_record",
     "pose_to_message",
@@ -149,3 +156,23 @@ def pose_record(pose: Pose) -> messages.Pose:
 def pose_from_message(message: messages.RobotPose | messages.Pose) -> Pose:
     """The pose of a RobotPose message, or of a pose inside a message."""
     return Pose(message.x, message.y, message.yaw)
+
+
+def is_obstacle(obj: SceneObject) -> bool:
+    """Whether an object blocks the robot: unless it is more likely terrain than not.
+
+    Buildings, cars, walls, cones, hydrants, gas pumps block; so do objects of
+    labels outside both lists (a person, a tree) and unknown objects (no
+    labels), since an unseen thing may be solid. Grass, asphalt and concrete
+    never block.
+    """
+    terrain = sum(p for name, p in obj.labels.items() if label_key(name) in _TERRAIN)
+    return terrain <= 0.5
+
+
+def obstacle_at(world: World, x: float, y: float) -> SceneObject | None:
+    """The first object that blocks the robot (:func:`is_obstacle`) whose footprint holds ``(x, y)``."""
+    for obj in world.objects:
+        if is_obstacle(obj) and bool(shapely.contains_xy(to_shapely(obj.points), x, y)):
+            return obj
+    return None

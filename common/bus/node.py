@@ -7,6 +7,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any, ClassVar
 
+import msgspec
 import zenoh
 
 from common import codec, messages
@@ -135,8 +136,14 @@ class Node:
         key_name: str,
         on_message: Callable[[Any], None],
         on_malformed: Callable[[str, MessageError], None] | None = None,
+        *,
+        with_key: bool = False,
     ) -> None:
         """Subscribe a declared key; runs on Zenoh's receive thread, so both handlers must only hand on.
+
+        With ``with_key``, ``on_message(message, key)`` gets the key the sample came on as well: of a
+        wildcard subscription (every service's errors) the key, which access control ties to the
+        logins that may publish there, is who sent it.
 
         Each valid message (a record of the key's schema) goes to
         ``on_message``; a payload that does not decode goes to
@@ -163,9 +170,30 @@ class Node:
             except MessageError as error:
                 malformed(str(sample.key_expr), error)
                 return
-            on_message(message)
+            if with_key:
+                on_message(message, str(sample.key_expr))
+            else:
+                on_message(message)
 
         self._inputs.append(self.session.declare_subscriber(key, on_sample))
+
+    def attributed(self, error: messages.ServiceError, key: str) -> messages.ServiceError:
+        """A ServiceError with its ``service`` set from the error key it came on, never the sender's word.
+
+        Access control lets each login publish on its own service's error key only, so the key says
+        who reports; a ``service`` field naming another is forgery (or a bug), logged and overruled.
+        """
+        try:
+            origin = self.keys.service_from_error(key)
+        except ValueError:
+            origin = f"unknown sender on {key}"
+        if error.service != origin:
+            self.stats["misattributed"] += 1
+            self.log.warning(
+                "an error on %s says it is from %r; taken as %s's", key, error.service[:64], origin
+            )
+            error = msgspec.structs.replace(error, service=origin)
+        return error
 
     def listen_liveliness(self, on_change: Callable[[str, bool], None]) -> None:
         """Follow the robot's liveliness tokens: ``on_change(service, alive)`` on Zenoh's receive thread

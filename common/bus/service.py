@@ -161,18 +161,20 @@ class Service(Node):
         (the recorder, when it had to drop samples). Override."""
         return 0
 
-    def subscribe(self, key_name: str, handler: Callable[[Any], None]) -> None:
+    def subscribe(self, key_name: str, handler: Callable[..., None], *, with_key: bool = False) -> None:
         """Subscribe a declared key: each valid message (a record of the key's schema) goes to ``handler``
-        on the worker."""
+        on the worker; with ``with_key`` as ``handler(message, key)``, the key it came on (who sent it,
+        on a wildcard key: see :meth:`common.bus.node.Node.listen`)."""
         what, key = f"{key_name} message", self.keys.by_name(key_name)
 
-        def take(message: Message) -> None:
-            self._enqueue(_Work(partial(handler, message), what), key)
+        def take(message: Message, received: str | None = None) -> None:
+            run = partial(handler, message, received) if with_key else partial(handler, message)
+            self._enqueue(_Work(run, what), received or key)
 
         def refuse(received: str, error: MessageError) -> None:
             self._enqueue(_Work(partial(self._malformed, received, error), "malformed"), received)
 
-        self.listen(key_name, take, refuse)
+        self.listen(key_name, take, refuse, with_key=with_key)
 
     def tap(
         self,

@@ -55,7 +55,8 @@ class ConversationSettings:
     how many answered command ids are kept, so that a late or duplicate
     message about one is recognised and ignored. ``max_clarifications``: open
     clarifications kept at most (the oldest goes first), so memory stays bounded
-    whatever the number of clients.
+    whatever the number of clients. ``max_pending_per_client``: commands (and
+    searches) one client may have in flight; the next is refused at once.
     """
 
     deadline_s: float = 5.0
@@ -65,6 +66,8 @@ class ConversationSettings:
     clarify_ttl_s: float = 300.0
     remembered: int = 10_000
     max_clarifications: int = 10_000
+    max_pending_per_client: int = 32
+    """Commands one client may have in flight at once; more are refused at once (a fair share)."""
 
 
 @dataclass
@@ -264,6 +267,9 @@ def interpret_choice(text: str, candidates: Sequence[Candidate], world_ids: Sequ
 GROUNDING_SERVICE = "grounding"
 """The service whose ServiceError about a command means that no Grounding of it will come."""
 
+COMMAND_SERVICES = (GROUNDING_SERVICE, "planning")
+"""The services a (non-search) command cannot be answered without."""
+
 _SHOWN_TEXT = 120
 """Characters of a command's text quoted in a log line (a request may be megabytes long)."""
 
@@ -333,6 +339,7 @@ class Conversation:
         self.clarifications: OrderedDict[str, Clarification] = OrderedDict()
         self.answered: OrderedDict[str, str] = OrderedDict()
         """The most recently answered command ids (at most ``settings.remembered``) and their status."""
+        self._liveliness_settled = -math.inf
 
     # -- liveliness --
     def liveliness(self, service: str, alive: bool) -> None:
@@ -345,10 +352,24 @@ class Conversation:
 
     # -- requests --
     def receive(
-        self, text: str, client: str, now: float, world_ids: Sequence[str] = ()
+        self,
+        text: str,
+        client: str,
+        now: float,
+        world_ids: Sequence[str] = (),
+        *,
+        pose_problem: str | None = None,
     ) -> Reply | Dispatch | SearchDispatch:
-        """Handle a request: an answer to a clarification, or a new command."""
+        """Handle a request: an answer to a clarification, or a new command.
+
+        A command that cannot be served is answered at once (:meth:`_refused_before_sending`): its
+        client's share of commands in flight is used up, a service it needs is known not to be
+        alive, or ``pose_problem`` says why no path can start from the robot's pose.
+        """
         command_id = uuid.uuid4().hex
+        refused = self._refused_before_sending(command_id, text, client, now, pose_problem)
+        if refused is not None:
+            return refused
         clarification = self.clarifications.pop(client, None)
         if clarification is not None and clarification.expires >= now:
             chosen = interpret_choice(text, clarification.candidates, world_ids)
@@ -361,6 +382,9 @@ class Conversation:
                     chosen,
                     clarification.command_id,
                 )
+                unavailable = self._unavailable(command_id, clarification.text, clarification.command, now)
+                if unavailable is not None:
+                    return unavailable
                 return self._dispatch(
                     clarification.text,
                     client,
@@ -375,8 +399,60 @@ class Conversation:
         except UserError as error:
             return self._answered_at_once(self.refusal(command_id, str(error), text))
         if command.action == "search":
+            unavailable = self._unavailable(command_id, text, command, now)
+            if unavailable is not None:
+                return unavailable
             return self._search(text, client, command, now, command_id=command_id)
+        unavailable = self._unavailable(command_id, text, command, now)
+        if unavailable is not None:
+            return unavailable
         return self._dispatch(text, client, command, now, command_id=command_id)
+
+    # -- failure said at once (kept apart from the replies' building) --
+    def liveliness_settles_at(self, when: float) -> None:
+        """Until ``when`` a missing token may only not have arrived yet (the gateway just started):
+        commands wait for their deadline as before; after it, a missing token is a service not alive."""
+        self._liveliness_settled = when
+
+    def _refused_before_sending(
+        self, command_id: str, text: str, client: str, now: float, pose_problem: str | None
+    ) -> Reply | None:
+        in_flight = sum(1 for p in self.pending.values() if p.client == client)
+        in_flight += sum(1 for p in self.searches.values() if p.client == client)
+        if in_flight >= self.settings.max_pending_per_client:
+            self.log.warning(
+                "command %s refused: %s has %d commands in flight", command_id, client, in_flight
+            )
+            message = (
+                f"refused: {in_flight} commands of client {client[:64]!r} are still in flight, the most "
+                "one client may have; wait for their answers"
+            )
+            return self._answered_at_once(self.refusal(command_id, message, text))
+        if pose_problem is not None:
+            return self._answered_at_once(self.refusal(command_id, pose_problem, text))
+        return None
+
+    def _unavailable(self, command_id: str, text: str, command: Command, now: float) -> Reply | None:
+        """An ``error`` reply at once, naming them, when services the command needs are known not alive."""
+        if now < self._liveliness_settled:
+            return None
+        needed = (EXECUTIVE_SERVICE,) if command.action == "search" else COMMAND_SERVICES
+        gone = [name for name in self.not_alive() if name in needed]
+        if not gone:
+            return None
+        names = " and ".join(gone)
+        message = (
+            f"{names} {'is' if len(gone) == 1 else 'are'} not alive (no liveliness token), so this command "
+            f"cannot be answered; is `tbsnav up` running, and did {names} crash? (`tbsnav status`)"
+        )
+        reply = msgspec.structs.replace(
+            self.refusal(command_id, message, text, command),
+            stage=gone[0],
+            missing_services=gone,
+            missing_services_at_send=gone,
+        )
+        self.log.warning("command %s answered at once: %s", command_id, message)
+        return self._answered_at_once(reply)
 
     def _search(
         self, text: str, client: str, command: Command, now: float, *, command_id: str
@@ -534,7 +610,7 @@ class Conversation:
         setattr(pending, slot, message)
         if stamp_ns is not None:
             pending.stamps_ns[slot] = stamp_ns
-        reply = self._settle(pending, now, describe)
+        reply = self._settle_or_fail(pending, now, describe)
         if reply is not None:
             return {command_id: reply}
         waiting = " and ".join(pending.missing_messages()) or "the grounding to decide"
@@ -574,6 +650,35 @@ class Conversation:
             return self._finish(pending, self._error_reply(pending, error), now)
         return None
 
+    # -- a failing answer never leaves a command (or the clock) stuck --
+    def _settle_or_fail(
+        self, pending: Pending, now: float, describe: Describe
+    ) -> messages.CommandReply | None:
+        """:meth:`_settle`, or, if building the answer fails (a message no check foresaw), an ``error``
+        answer saying so: the command is answered and forgotten, never left for the clock to trip on."""
+        try:
+            return self._settle(pending, now, describe)
+        except Exception as error:  # the answer's own bug: the client hears it now, the gateway serves on
+            return self._failed(pending, error, now)
+
+    def _failed(self, pending: Pending, error: Exception, now: float) -> messages.CommandReply:
+        self.log.exception("command %s: building its answer failed", pending.command_id)
+        message = f"the gateway could not build the answer ({type(error).__name__}: {str(error)[:200]})"
+        return self._finish(pending, self._reply_bare(pending, message), now)
+
+    def _reply_bare(self, pending: Pending, message: str) -> messages.CommandReply:
+        """An ``error`` reply built from the command alone (nothing that arrived about it is trusted)."""
+        return messages.CommandReply(
+            stamp_ns=now_ns(),
+            source=self.source,
+            status="error",
+            message=message,
+            command_id=pending.command_id,
+            text=pending.text,
+            action=pending.command.action,
+            mode=pending.command.mode,
+        )
+
     # -- the clock --
     def expire(self, now: float) -> Replies:
         """``timeout`` replies (what and who was missing) past the deadline; old clarifications go."""
@@ -586,17 +691,10 @@ class Conversation:
                 break
             expired.append(pending)
         for pending in expired:
-            if pending.error is not None:
-                # Another service's error about a command whose grounding never arrived.
-                reply = self._error_reply(pending, pending.error)
-                reply = msgspec.structs.replace(
-                    reply, message=reply.message + " (its grounding never arrived)"
-                )
-                self.log.warning("command %s: %s at the deadline", pending.command_id, reply.message)
-            else:
-                reply = self._timeout_reply(pending)
-                self.log.warning("command %s timed out: %s", pending.command_id, reply.message)
-            replies[pending.command_id] = self._finish(pending, reply, now)
+            try:
+                replies[pending.command_id] = self._finish(pending, self._deadline_reply(pending), now)
+            except Exception as error:  # one command's bad answer must not stop the clock for the others
+                replies[pending.command_id] = self._failed(pending, error, now)
         executive_gone = [] if EXECUTIVE_SERVICE in self.alive else [EXECUTIVE_SERVICE]
         for search in [s for s in self.searches.values() if s.deadline <= now]:
             del self.searches[search.command_id]
@@ -625,6 +723,17 @@ class Conversation:
             del self.clarifications[client]
         return replies
 
+    def _deadline_reply(self, pending: Pending) -> messages.CommandReply:
+        if pending.error is not None:
+            # Another service's error about a command whose grounding never arrived.
+            reply = self._error_reply(pending, pending.error)
+            reply = msgspec.structs.replace(reply, message=reply.message + " (its grounding never arrived)")
+            self.log.warning("command %s: %s at the deadline", pending.command_id, reply.message)
+            return reply
+        reply = self._timeout_reply(pending)
+        self.log.warning("command %s timed out: %s", pending.command_id, reply.message)
+        return reply
+
     def abandon(self, reason: str, now: float) -> Replies:
         """``error`` replies for every command in flight (the gateway is stopping)."""
         replies = {
@@ -637,7 +746,7 @@ class Conversation:
         return replies
 
     def _finish(self, pending: Pending, reply: messages.CommandReply, now: float) -> messages.CommandReply:
-        del self.pending[pending.command_id]
+        self.pending.pop(pending.command_id, None)
         self._remember(pending.command_id, reply.status)
         total_ms = round((now - pending.received) * 1e3, 3)
         reply = msgspec.structs.replace(reply, timings_ms={**reply.timings_ms, "total": total_ms})
@@ -721,7 +830,8 @@ class Conversation:
         missing = pending.missing_messages()
         at_deadline = self.not_alive()
         message = (
-            f"no answer within {self.settings.deadline_s:g} s: {_WHILE_WAITING[tuple(missing)]}; "
+            f"no answer within {self.settings.deadline_s:g} s: "
+            f"{_WHILE_WAITING.get(tuple(missing), 'grounding and plan in, but no answer decided')}; "
             f"not alive when sent: {_names(pending.not_alive_at_send)}; "
             f"not alive at the deadline: {_names(at_deadline)}"
         )

@@ -15,7 +15,10 @@ from common import messages
 from common.bus import Responder, Service, WorldAndPose, service_main
 from common.codec import MessageError
 from common.keys import Keys
+from common.labels import label_words
+from common.scene import SceneObject
 from common.system import load_system
+from common.world import obstacle_at
 from services.gateway.dialogue import (
     Conversation,
     ConversationSettings,
@@ -27,6 +30,9 @@ from services.gateway.dialogue import (
 __all__ = ["GatewayService", "main"]
 
 _TICK_S = 0.02
+
+_LIVELINESS_SETTLE_S = 1.0
+"""Seconds after start before a missing liveliness token means a service that is not alive."""
 
 
 class GatewayService(Service):
@@ -49,6 +55,7 @@ class GatewayService(Service):
         self.responders: dict[str, Responder] = {}
         self.delay_grounding_s = delay_grounding_s
         self._delayed_groundings: deque[tuple[float, messages.Grounding]] = deque()
+        self._pose_checked: tuple[tuple[object, float, float], SceneObject | None] | None = None
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -108,7 +115,7 @@ class GatewayService(Service):
         self.subscribe("plan", self.on_plan)
         self.subscribe("view", self.on_view)
         self.subscribe("search_result", self.on_search_result)
-        self.subscribe("error_all", self.on_error)
+        self.subscribe("error_all", self.on_error, with_key=True)
         self.watch_liveliness(self.on_liveliness)
         self.answer(
             "gateway_command",
@@ -118,6 +125,11 @@ class GatewayService(Service):
             copy_replies="gateway_reply",
         )
         self.every(_TICK_S, self.on_tick)
+
+    def on_start(self) -> None:
+        # The tokens present at start arrive soon after the watch is declared; until then a missing
+        # one is no news, and a command waits for its deadline rather than being refused.
+        self.conversation.liveliness_settles_at(time.monotonic() + _LIVELINESS_SETTLE_S)
 
     def on_stop(self) -> None:
         self._send(self.conversation.abandon("the gateway is shutting down", time.monotonic()))
@@ -131,7 +143,8 @@ class GatewayService(Service):
     ) -> messages.CommandReply | None:
         world_ids = self.latest.world.ids if self.latest.world is not None else []
         text, client = request.text, request.client
-        outcome = self.conversation.receive(text, client, time.monotonic(), world_ids)
+        now = time.monotonic()
+        outcome = self.conversation.receive(text, client, now, world_ids, pose_problem=self.pose_problem())
         sent = isinstance(outcome, Dispatch | SearchDispatch)
         command_id = outcome.command_id if sent else outcome.message.command_id
         self.requests.put(self.conversation.request_message(command_id, text, client))
@@ -168,8 +181,9 @@ class GatewayService(Service):
     def on_search_result(self, message: messages.SearchResult) -> None:
         self._send(self.conversation.on_search_result(message, time.monotonic()))
 
-    def on_error(self, message: messages.ServiceError) -> None:
-        self._send(self.conversation.on_error(message, time.monotonic(), self.describe))
+    def on_error(self, message: messages.ServiceError, key: str) -> None:
+        attributed = self.attributed(message, key)
+        self._send(self.conversation.on_error(attributed, time.monotonic(), self.describe))
 
     def on_tick(self) -> None:
         now = time.monotonic()
@@ -185,6 +199,24 @@ class GatewayService(Service):
         self.requests.put(copy)
         return self.conversation.refusal(command_id, message)
 
+    def pose_problem(self) -> str | None:
+        """Why no path can start from the robot's latest pose (inside an obstacle), or ``None``."""
+        world, pose = self.latest.world, self.latest.pose
+        if world is None or pose is None:
+            return None
+        checked = (world, pose.x, pose.y)
+        if self._pose_checked is None or self._pose_checked[0] != checked:
+            # Once per world and pose: a thousand footprints are not tested again for every command.
+            self._pose_checked = (checked, obstacle_at(world, pose.x, pose.y))
+        inside = self._pose_checked[1]
+        if inside is None:
+            return None
+        what = label_words(inside.most_likely_label())
+        return (
+            f"the robot's pose ({pose.x:.1f}, {pose.y:.1f}) is inside {what} {inside.id}: no path can start "
+            "there; place the robot outside it (pose/set) first"
+        )
+
     # -- outputs --
     def describe(self, object_id: str) -> str:
         """Words for an object, from the latest world and pose."""
@@ -192,7 +224,8 @@ class GatewayService(Service):
             return f"object {object_id}"
         try:
             return describe_object(self.latest.world, self.latest.pose, object_id)
-        except KeyError:
+        except Exception:  # words are a courtesy: a describer's failure must not cost the answer
+            self.log.exception("describing object %s failed", object_id)
             return f"object {object_id}"
 
     def _send(self, replies: dict[str, messages.CommandReply]) -> None:

@@ -14,9 +14,9 @@ import shapely
 from numpy.typing import NDArray
 
 from common.geometry import convex_envelope, point_distance
-from common.labels import TERRAIN_LABELS, label_key
+from common.labels import label_key
 from common.scene import SceneObject
-from common.world import World
+from common.world import World, is_obstacle
 from services.planning.errors import NoPathError, PlanningError
 from services.planning.grid import (
     Grid,
@@ -68,25 +68,11 @@ _OCCUPANCY_CACHE = 64
 _T = TypeVar("_T")
 _LISTED_IDS = 20
 
-_TERRAIN_KEYS = frozenset(label_key(name) for name in TERRAIN_LABELS)
-
 
 def label_probability(obj: SceneObject, labels: frozenset[str]) -> float:
     """P_o of any label in ``labels`` (canonical names)."""
     keys = {label_key(name) for name in labels}
     return float(sum(p for name, p in obj.labels.items() if label_key(name) in keys))
-
-
-def is_obstacle(obj: SceneObject) -> bool:
-    """Whether an object blocks the robot: unless it is more likely terrain than not.
-
-    Buildings, cars, walls, cones, hydrants, gas pumps block; so do objects of
-    labels outside both lists (a person, a tree) and unknown objects (no
-    labels), since an unseen thing may be solid. Grass, asphalt and concrete
-    never block.
-    """
-    terrain = sum(p for name, p in obj.labels.items() if label_key(name) in _TERRAIN_KEYS)
-    return terrain <= 0.5
 
 
 def describe(obj: SceneObject) -> str:

@@ -58,6 +58,13 @@ class ViewLink(Node):
     def start(self) -> None:
         """Subscribe everything, then fetch the current world and pose (none yet is no error)."""
         for kind in self.followed:
+            if kind == "error_all":  # who reports an error is its key's service, not its own words
+                self.listen(
+                    kind,
+                    lambda record, key: self.deliver("error_all", self.attributed(record, key)),
+                    with_key=True,
+                )
+                continue
             self.listen(kind, lambda record, kind=kind: self.deliver(kind, record))
         self.listen_liveliness(lambda service, alive: self.deliver("alive", (service, alive)))
         for kind, asker in self._latest.items():

@@ -18,6 +18,8 @@ from common.world import world_from_scene, world_to_message
 pytestmark = pytest.mark.unit
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+coordinates = st.floats(-messages.MAX_COORDINATE_M, messages.MAX_COORDINATE_M)
+angles = st.floats(-messages.MAX_ANGLE_RAD, messages.MAX_ANGLE_RAD)
 object_ids = st.text(min_size=1, max_size=12)
 label_names = st.text(alphabet=st.characters(categories=["L", "N"]), min_size=1, max_size=10)
 
@@ -28,7 +30,7 @@ def worlds(draw):
     ids = draw(st.lists(object_ids, min_size=count, max_size=count, unique=True))
     objects = []
     for object_id in ids:
-        polygon = draw(st.lists(st.lists(finite, min_size=2, max_size=2), min_size=3, max_size=6))
+        polygon = draw(st.lists(st.lists(coordinates, min_size=2, max_size=2), min_size=3, max_size=6))
         labels = draw(st.dictionaries(label_names, st.floats(0, 1), max_size=4))
         objects.append(messages.WorldObject(object_id, polygon, labels))
     return messages.WorldModel(
@@ -36,7 +38,7 @@ def worlds(draw):
         source=draw(st.text(min_size=1, max_size=20)),
         seq=draw(st.integers(0, 2**40)),
         mode=draw(st.sampled_from(["oracle", "sensed"])),
-        bounds=draw(st.lists(finite, min_size=4, max_size=4)),
+        bounds=draw(st.lists(coordinates, min_size=4, max_size=4)),
         objects=objects,
     )
 
@@ -51,10 +53,24 @@ def test_world_model_round_trip(world):
     assert list(msgpack.unpackb(payload))[:3] == ["schema", "stamp_ns", "source"]
 
 
-@given(x=finite, y=finite, yaw=finite)
+@given(x=coordinates, y=coordinates, yaw=angles)
 def test_pose_round_trip(x, y, yaw):
     pose = messages.RobotPose(stamp_ns=1, source="t", x=x, y=y, yaw=yaw)
+    assert -math.pi <= pose.yaw <= math.pi and math.isclose(math.cos(pose.yaw), math.cos(yaw), abs_tol=1e-6)
     assert codec.decode(codec.encode(pose)) == pose
+
+
+@given(x=finite, yaw=finite)
+def test_a_pose_beyond_the_ranges_is_refused_saying_which_and_readably(x, yaw):
+    payload = msgpack.packb(envelope(x=x, y=0.0, yaw=yaw))
+    far, spun = abs(x) > messages.MAX_COORDINATE_M, abs(yaw) > messages.MAX_ANGLE_RAD
+    if not (far or spun):
+        assert -math.pi <= codec.decode(payload, messages.RobotPose).yaw <= math.pi
+        return
+    with pytest.raises(MessageError) as caught:
+        codec.decode(payload, messages.RobotPose)
+    detail = caught.value.detail
+    assert detail.startswith("x: " if far else "yaw: ") and "1,000,000" in detail and len(detail) < 80
 
 
 VALID = [
@@ -159,8 +175,16 @@ OBJECT = {"id": "a", "polygon": [[0, 0], [1, 0], [1, 1]], "labels": {"Car": 1.0}
         (msgpack.packb({"schema": 3}), "no_schema", "'schema'"),
         (msgpack.packb(envelope(x=1.0, y=2.0)), "invalid", "yaw: missing"),
         (msgpack.packb(envelope(x="one", y=2.0, yaw=0.0)), "invalid", "x: expected a number, got a string"),
-        (msgpack.packb(envelope(x=math.nan, y=2.0, yaw=0.0)), "invalid", "x: expected a finite number"),
-        (msgpack.packb(envelope(x=1.0, y=-math.inf, yaw=0.0)), "invalid", "y: expected a finite number"),
+        (
+            msgpack.packb(envelope(x=math.nan, y=2.0, yaw=0.0)),
+            "invalid",
+            "x: expected a number at least -1,000,000",
+        ),
+        (
+            msgpack.packb(envelope(x=1.0, y=-math.inf, yaw=0.0)),
+            "invalid",
+            "y: expected a number at least -1,000,000",
+        ),
         (msgpack.packb(envelope(x=1.0, y=2.0, yaw=0.0, z=1)), "invalid", "unknown field 'z'"),
         (msgpack.packb({**envelope(x=1.0, y=2.0, yaw=0.0), "stamp_ns": -1}), "invalid", "stamp_ns"),
         (msgpack.packb({**envelope(x=1.0, y=2.0, yaw=0.0), "source": ""}), "invalid", "source"),
@@ -255,7 +279,9 @@ def test_a_command_nested_deeper_than_the_stack_is_too_deep():
 def test_encode_refuses_invalid_records():
     with pytest.raises(MessageError) as caught:
         codec.encode(messages.RobotPose(stamp_ns=1, source="t", x=math.nan, y=0.0, yaw=0.0))
-    assert caught.value.reason == "invalid" and caught.value.detail == "x: expected a finite number"
+    assert (
+        caught.value.reason == "invalid" and caught.value.detail == "x: expected a number at least -1,000,000"
+    )
     with pytest.raises(MessageError) as caught:
         codec.encode(messages.RobotPose(stamp_ns=1, source="", x=1.0, y=0.0, yaw=0.0))
     assert caught.value.detail.startswith("source: expected a string of at least 1 character")

@@ -8,11 +8,13 @@ import math
 
 import msgspec
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from common import codec, messages
 from common.scene import Pose, default_scene
 from common.tbs import parse
-from common.world import pose_record, world_from_scene
+from common.world import pose_from_message, pose_record, world_from_scene
 from services.gateway.dialogue import (
     Candidate,
     Conversation,
@@ -400,14 +402,16 @@ def test_a_search_goes_to_the_executive_and_its_result_is_the_answer():
 
 def test_a_cancelled_search_answers_an_error_and_a_lost_one_times_out():
     talk = Conversation(ConversationSettings(search_deadline_s=100.0), services=["executive"])
+    talk.liveliness("executive", True)
     first = talk.receive("search for the person", "c1", now=0.0)
     second = talk.receive("search for the car", "c2", now=1.0)
+    talk.liveliness("executive", False)
     cancelled = wire(talk.on_search_result(search_result(first.command_id, "cancelled", found=False), 2.0))
     assert cancelled[first.command_id]["status"] == "error"
     assert cancelled[first.command_id]["message"].startswith("Search cancelled after 20 m")
     lost = wire(talk.expire(101.0))[second.command_id]
     assert lost["status"] == "timeout" and lost["stage"] == "executive"
-    assert "not alive when sent: executive" in lost["message"]
+    assert "not alive when sent: none; not alive at the deadline: executive" in lost["message"]
 
 
 def view(command_id):
@@ -466,6 +470,7 @@ SERVICES = ["perception", "planning", "grounding"]
 
 def test_timeouts_say_what_was_missing_and_who_was_not_alive(caplog):
     talk = Conversation(ConversationSettings(deadline_s=2.0), services=SERVICES)
+    talk.liveliness_settles_at(10.0)  # as a gateway just started: a missing token may be one not yet seen
     for name in SERVICES:
         talk.liveliness(name, True)
     a = started(talk, "Navigate to the car", now=0.0)
@@ -605,3 +610,151 @@ def test_two_warnings_read_as_two_sentences():
         " No object is labelled Truck; the answer has low confidence."
         " No object is labelled Hydrant; the answer has low confidence."
     )
+
+
+# --- failure said at once, fair shares, a pose no path starts from -----------------------------------
+
+
+def test_a_command_needing_a_service_known_not_alive_is_answered_at_once_naming_it():
+    talk = Conversation(services=[*SERVICES, "executive"])
+    for name in [*SERVICES, "executive"]:
+        talk.liveliness(name, True)
+    talk.liveliness("planning", False)
+    reply = talk.receive("Navigate to the car", "c1", now=0.0)
+    assert isinstance(reply, Reply) and talk.pending == {}
+    answer = wire({reply.message.command_id: reply.message})[reply.message.command_id]
+    assert answer["status"] == "error" and answer["stage"] == "planning"
+    assert answer["missing_services"] == ["planning"]
+    assert answer["message"].startswith("planning is not alive")
+    talk.liveliness("grounding", False)
+    both = talk.receive("Navigate to the car", "c1", now=0.1)
+    assert isinstance(both, Reply) and both.message.message.startswith("planning and grounding are not alive")
+    # A search needs the executive alone, which is alive.
+    assert isinstance(talk.receive("search for the person", "c1", now=0.2), SearchDispatch)
+    talk.liveliness("executive", False)
+    search = talk.receive("search for the person", "c2", now=0.3)
+    assert isinstance(search, Reply) and search.message.message.startswith("executive is not alive")
+    # Perception is needed by the services, not by the gateway's answer: its absence refuses nothing.
+    for name in SERVICES:
+        talk.liveliness(name, name != "perception")
+    assert isinstance(talk.receive("Navigate to the car", "c1", now=0.4), Dispatch)
+
+
+def test_while_the_tokens_may_still_be_arriving_a_command_waits_instead():
+    talk = Conversation(services=SERVICES)
+    talk.liveliness_settles_at(1.0)
+    assert isinstance(talk.receive("Navigate to the car", "c1", now=0.5), Dispatch)
+    assert isinstance(talk.receive("Navigate to the car", "c1", now=1.5), Reply)
+
+
+def test_each_client_has_a_share_of_commands_in_flight():
+    talk = Conversation(ConversationSettings(max_pending_per_client=2))
+    first = started(talk, client="flood")
+    started(talk, client="flood")
+    refused = talk.receive("Navigate to the car", "flood", now=0.1)
+    assert isinstance(refused, Reply) and refused.message.status == "error"
+    assert "2 commands of client 'flood' are still in flight" in refused.message.message
+    assert isinstance(talk.receive("Navigate to the car", "other", now=0.1), Dispatch)
+    deliver(talk, first, ["grounding", "plan"])
+    assert isinstance(talk.receive("Navigate to the car", "flood", now=0.2), Dispatch)
+
+
+def test_a_pose_no_path_starts_from_is_answered_as_such():
+    talk = Conversation()
+    problem = "the robot's pose (3.8, 4.6) is inside building 5: no path can start there"
+    reply = talk.receive("Navigate to the car", "c1", now=0.0, pose_problem=problem)
+    assert isinstance(reply, Reply) and reply.message.status == "error"
+    assert reply.message.message == problem and talk.pending == {}
+
+
+def _broken_describe(error):
+    def describe(object_id):
+        raise error
+
+    return describe
+
+
+def _arrivals(command_id, fault):
+    """The messages about one command, with one of the answer's assumptions broken by ``fault``."""
+    bad_pose = messages.Pose(10.0, 0.0, math.nan)  # a record built in-process is not checked
+    events = {
+        "describe raises ValueError": [("grounding", _broken_describe(ValueError("NaN")), None)],
+        "describe raises KeyError": [("grounding", _broken_describe(KeyError(())), None)],
+        "a grounding with no distribution": [
+            (
+                "grounding",
+                describe,
+                msgspec.structs.replace(grounding(command_id, CLEAR), goal_distribution=[]),
+            )
+        ],
+        "a grounding with a NaN pose": [
+            ("grounding", describe, msgspec.structs.replace(grounding(command_id, CLEAR), pose=bad_pose))
+        ],
+        "a plan with no numbers": [
+            ("grounding", describe, None),
+            ("plan", describe, msgspec.structs.replace(plan(command_id), length_m=math.nan, cost=math.inf)),
+        ],
+    }
+    return events[fault]
+
+
+@pytest.mark.parametrize(
+    "fault",
+    [
+        "describe raises ValueError",
+        "describe raises KeyError",
+        "a grounding with no distribution",
+        "a grounding with a NaN pose",
+        "a plan with no numbers",
+    ],
+)
+def test_an_answer_that_cannot_be_built_never_leaves_the_conversation_broken(fault):
+    talk = Conversation(ConversationSettings(deadline_s=1.0))
+    command_id = started(talk)
+    answered = {}
+    for kind, how, message in _arrivals(command_id, fault):
+        if kind == "grounding":
+            answered |= talk.on_grounding(message or grounding(command_id, CLEAR), 0.1, how)
+        else:
+            answered |= talk.on_plan(message or plan(command_id), 0.2, how)
+    answered |= talk.on_plan(plan(command_id), 0.3, describe)
+    answered |= talk.expire(2.0)
+    assert list(answered) == [command_id] and talk.pending == {}
+    # The next command is answered as ever, and the clock still gives timeouts.
+    after = started(talk, now=3.0)
+    assert deliver(talk, after, ["grounding", "plan"])[-1][1]["status"] == "ok"
+    lost = started(talk, now=4.0)
+    assert wire(talk.expire(5.5))[lost]["status"] == "timeout"
+
+
+def test_a_timeout_with_everything_in_but_no_answer_is_still_a_timeout():
+    talk = Conversation(ConversationSettings(deadline_s=1.0))
+    command_id = started(talk)
+    pending = talk.pending[command_id]
+    pending.grounding, pending.plan = (
+        grounding(command_id, CLEAR),
+        plan(command_id),
+    )  # as a failed answer left
+    reply = wire(talk.expire(2.0))[command_id]
+    assert reply["status"] == "timeout" and "no answer decided" in reply["message"]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    x=st.floats(-messages.MAX_COORDINATE_M, messages.MAX_COORDINATE_M),
+    y=st.floats(-messages.MAX_COORDINATE_M, messages.MAX_COORDINATE_M),
+    yaw=st.floats(-messages.MAX_ANGLE_RAD, messages.MAX_ANGLE_RAD),
+    length=st.floats(0, messages.MAX_LENGTH_M),
+    cost=st.floats(0, messages.MAX_COST),
+)
+def test_every_pose_and_plan_the_messages_allow_is_described_and_answered(x, y, yaw, length, cost):
+    payload = codec.encode(messages.RobotPose(stamp_ns=1, source="perception", x=x, y=y, yaw=yaw))
+    pose = pose_from_message(codec.decode(payload, messages.RobotPose))
+    words = describe_object(WORLD, pose, "15")
+    assert words.startswith("the car ") and len(words) < 200
+    talk = Conversation()
+    command_id = started(talk)
+    talk.on_grounding(grounding(command_id, CLEAR), 0.1, lambda i: describe_object(WORLD, pose, i))
+    far = msgspec.structs.replace(plan(command_id), length_m=length, cost=cost)
+    reply = wire(talk.on_plan(far, 0.2, lambda i: describe_object(WORLD, pose, i)))[command_id]
+    assert reply["status"] == "ok" and len(reply["message"]) < 1000

@@ -415,7 +415,14 @@ class Grounding(_Stamped, tag=schemas.GROUNDING, kw_only=True):
     """
 
     command_id: CommandId
-    text: str = ""
+    text: Annotated[str, msgspec.Meta(max_length=100_000)] = ""
+    client: Annotated[
+        str,
+        msgspec.Meta(
+            max_length=128,
+            description="The command's client (Command.client): planning takes them in turns per client.",
+        ),
+    ] = ""
     command: TbsCommand
     goal: ScoredObject
     goal_distribution: Distribution

@@ -21,6 +21,7 @@ from common import codec, messages
 from common.bus.endpoints import Asker, Publisher, QueryFailed, ReplyError, Responder
 from common.bus.node import Node
 from common.codec import MessageError
+from common.fair import FairQueue
 from common.keys import Keys
 from common.messages import Message
 from common.scene import Pose
@@ -39,6 +40,9 @@ __all__ = [
 
 DEFAULT_QUEUE_SIZE = 10_000
 """Work items a service holds before it reports itself overloaded."""
+
+DEFAULT_PER_SHARE = 64
+"""Messages one client may have waiting in a fair subscription (:meth:`Service.subscribe_fair`)."""
 
 _IDLE_WAIT_S = 0.05
 """Longest wait of the worker loop, so that a stop request is seen promptly."""
@@ -175,6 +179,44 @@ class Service(Node):
             self._enqueue(_Work(partial(self._malformed, received, error), "malformed"), received)
 
         self.listen(key_name, take, refuse, with_key=with_key)
+
+    def subscribe_fair(
+        self,
+        key_name: str,
+        handler: Callable[[Any], None],
+        share: Callable[[Any], str],
+        *,
+        per_share: int = DEFAULT_PER_SHARE,
+    ) -> None:
+        """:meth:`subscribe`, with the messages taken in fair turns: each is queued under
+        ``share(message)`` (the client it serves) and the worker takes the shares in turn
+        (:class:`common.fair.FairQueue`), so one client's flood delays another's message by one of
+        its own at most. A share with ``per_share`` messages waiting has the next refused as
+        ``overloaded``, said on the error key with the message's command id."""
+        what, key = f"{key_name} message", self.keys.by_name(key_name)
+        turns: FairQueue[Any] = FairQueue(per_share)
+
+        def take_in_turn() -> None:
+            message = turns.pop()
+            if message is not None:
+                handler(message)
+
+        def take(message: Message) -> None:
+            owner = share(message)
+            if not turns.push(owner, message):
+                self.stats["overloaded"] += 1
+                text = (
+                    f"{per_share} {key_name} messages of {owner[:64]!r} are waiting already, the most one "
+                    "client may have; this one is dropped"
+                )
+                self.report("overloaded", text, key=key, command_id=getattr(message, "command_id", None))
+                return
+            self._enqueue(_Work(take_in_turn, what), key)
+
+        def refuse(received: str, error: MessageError) -> None:
+            self._enqueue(_Work(partial(self._malformed, received, error), "malformed"), received)
+
+        self.listen(key_name, take, refuse)
 
     def tap(
         self,

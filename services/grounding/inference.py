@@ -221,7 +221,13 @@ class GroundingResult:
         return {"text": text, "action": self.command.action, "mode": self.command.mode, **findings}
 
     def to_message(
-        self, command_id: str, text: str, *, source: str, deadline_ns: int | None = None
+        self,
+        command_id: str,
+        text: str,
+        *,
+        source: str,
+        deadline_ns: int | None = None,
+        client: str = "",
     ) -> messages.Grounding:
         """The ``tbsnav.Grounding/1`` message of this result, from ``source``, stamped now."""
         return messages.Grounding(
@@ -229,6 +235,7 @@ class GroundingResult:
             source=source,
             command_id=command_id,
             text=text,
+            client=client,
             command=self.command,
             pose=pose_record(self.pose),
             world_seq=self.world_seq,

@@ -99,7 +99,8 @@ class GroundingService(Service):
         self._path_costs = self.asker("path_cost")
         # Each new world's geometry is computed on arrival, not in the next command.
         self.latest = WorldAndPose(self, on_new_world=prepare_world)
-        self.subscribe("command", self._on_command)
+        # Commands are taken in turns per client: one client's flood delays no other's by more than one.
+        self.subscribe_fair("command", self._on_command, share=lambda command: command.client)
 
     def _ask_path_costs(self, world: World, pose: Pose, query: PathCostQuery) -> NDArray[np.float64]:
         timeout = self.path_cost_timeout
@@ -162,7 +163,13 @@ class GroundingService(Service):
         if self._expired(message, "after grounding"):
             return
         self._groundings.put(
-            result.to_message(command_id, message.text, source=self.name, deadline_ns=message.deadline_ns)
+            result.to_message(
+                command_id,
+                message.text,
+                source=self.name,
+                deadline_ns=message.deadline_ns,
+                client=message.client,
+            )
         )
 
 

@@ -90,7 +90,8 @@ class PlanningService(Service):
         """Plan publisher; grounding, world and pose subscriptions; path-cost and cost-map answers."""
         self.plans = self.publisher("plan")
         self.views = self.publisher("view")
-        self.subscribe("grounding", self.on_grounding)
+        # Groundings are planned in turns per client (the command's): a flood waits behind itself.
+        self.subscribe_fair("grounding", self.on_grounding, share=lambda grounding: grounding.client)
         self.latest = WorldAndPose(self, on_new_world=self.on_world)
         self.answer("path_cost", self.on_path_cost)
         self.answer("costmap", self.on_costmap)

@@ -13,7 +13,13 @@ $(VENV)/.installed-test: pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
-install: $(VENV)/.installed-test
+# A stop signal in tbsnav's first milliseconds is held until its handlers are set (deploy/python/README.md).
+HOLD_SIGNALS := deploy/python/00-tbsnav-hold-signals.pth
+$(VENV)/.installed-signals: $(HOLD_SIGNALS) $(VENV)/.installed-test
+	cp $(HOLD_SIGNALS) "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')/"
+	touch $@
+
+install: $(VENV)/.installed-test $(VENV)/.installed-signals
 
 # What the tests need of the machine, from the distribution when missing: Debian's Chromium, which the
 # console's browser test drives through Playwright (whose own browser download cannot work here);

@@ -78,6 +78,9 @@ def _install(handler: signal.Handlers | object) -> bool:
         return False  # only the main thread may set handlers; an embedding program keeps its own
     for sig in STOP_SIGNALS:
         signal.signal(sig, handler)  # type: ignore[arg-type]
+    # The ``tbsnav`` command holds the stop signals blocked while it imports (services/cli.py): one sent
+    # then is pending, and arrives here, to the handler just set, rather than as a traceback.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
     return True
 
 

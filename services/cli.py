@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import sys
+
+if os.path.basename(sys.argv[0]) == "tbsnav" or __name__ == "__main__":
+    # The command itself (not a test importing this module): a stop signal during the imports below is
+    # held, pending, until main() has set its handlers (common.stopping unblocks it), so it ends the
+    # process with status 0 instead of a KeyboardInterrupt traceback from inside an import. (Python's
+    # own start is covered by deploy/python/00-tbsnav-hold-signals.pth, which does the same earlier.)
+    signal.pthread_sigmask(signal.SIG_BLOCK, (signal.SIGINT, signal.SIGTERM, signal.SIGHUP))
+
 import argparse
 import importlib
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import metadata

@@ -578,6 +578,15 @@ class Conversation:
         """A ServiceError: about a command in flight, it answers ``error`` (see :meth:`_settle` for when)."""
         if not message.command_id:
             return {}
+        if message.service not in COMMAND_SERVICES:
+            # Only the services a command goes through can fail it; another login's word about it
+            # (its service taken from the key it came on) changes no answer.
+            self.log.warning(
+                "ignored an error about command %s from %s, which does not serve commands",
+                message.command_id,
+                message.service,
+            )
+            return {}
         return self._arrive("error", message, None, now, describe, what=f"error from {message.service}")
 
     def _arrive(

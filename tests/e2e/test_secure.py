@@ -173,8 +173,18 @@ class Forger:
     """Publishes forged messages of one kind in a service's name, answering at once every grounding that a
     perfectly informed observer passes it (with that command's id), and every 50 ms, until stopped."""
 
-    def __init__(self, session: zenoh.Session, keys: Keys, kind: str, world: messages.WorldModel) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        kind: str,
+        world: messages.WorldModel,
+        *,
+        error_key_of: str = "planning",
+    ) -> None:
         self.session, self.keys, self.kind, self.world = session, keys, kind, world
+        self.error_key_of = error_key_of
+        """Whose error key a forged error goes on (saying, whatever the key, that planning sent it)."""
         self.groundings: queue.Queue[messages.Grounding] = queue.Queue()
         self.stamps: set[int] = set()
         self._stop = threading.Event()
@@ -225,7 +235,7 @@ class Forger:
             other = next(o.id for o in self.world.objects if o.id != goal)
             wrong = msgspec.structs.replace(grounding.goal, id=other)
             return keys.grounding, msgspec.structs.replace(grounding, stamp_ns=now, goal=wrong)
-        return keys.error("planning"), messages.ServiceError(
+        return keys.error(self.error_key_of), messages.ServiceError(
             stamp_ns=now, source="planning", service="planning", reason="no_path", message="forged",
             key=keys.plan, command_id=grounding.command_id, count=1,
         )  # fmt: skip
@@ -295,6 +305,25 @@ def test_the_same_forgery_in_the_service_s_own_name_goes_through(secure, login, 
         else:
             wait_until(lambda: forger.stamps & witness.stamps, what=f"the {kind} in the owner's name")
     witness.close()
+
+
+@pytest.mark.parametrize("user", ["gateway", "recorder", "perception", "executive", "grounding"])
+def test_a_service_s_login_cannot_fail_commands_in_planning_s_name(secure, login, operator, baseline, user):
+    """Each login may publish on its own error key only; an error there saying it is planning's is taken
+    as the key's service's: from a service no command goes through it changes nothing, and grounding's
+    own word is grounding's, never planning's."""
+    keys = Keys(secure.robot)
+    with Forger(login(user), keys, "error", _world(login("viewer"), keys), error_key_of=user) as forger:
+        informer = login("planning").declare_subscriber(
+            keys.grounding,
+            lambda s: forger.groundings.put(codec.decode(s.payload.to_bytes(), messages.Grounding)),
+        )
+        replies = [operator.send(COMMAND) for _ in range(ATTACK_COMMANDS)]
+        informer.undeclare()
+    assert forger.stamps, "the forger sent nothing"
+    assert not [r for r in replies if "planning: forged" in r.message], replies
+    if user != "grounding":
+        assert [r for r in replies if not same_answer(r, baseline)] == [], replies
 
 
 def test_only_the_operator_moves_the_robot(secure, login, operator):

@@ -10,6 +10,7 @@ import signal
 import socket
 import subprocess
 import sys
+import sysconfig
 import threading
 import time
 import uuid
@@ -422,6 +423,44 @@ def test_a_signal_while_up_imports_ends_it_at_once_without_traceback(tmp_path):
     assert process.returncode == 0, err[-2000:]
     assert "Traceback" not in err and "KeyboardInterrupt" not in err and out == ""
     assert port_free(endpoint) and not list(tmp_path.iterdir())
+
+
+_COMMAND = Path(sys.executable).parent / "tbsnav"
+"""The ``tbsnav`` command as people run it (the virtual environment's script, with its start-up file)."""
+
+
+def _python_s_own_start(err: str) -> bool:
+    """Whether a traceback lies wholly in the interpreter's own first imports, before any file of the
+    virtual environment runs (where no program can set a handler; deploy/python/README.md)."""
+    return "<frozen site>" in err and "site-packages" not in err and str(REPO) not in err
+
+
+def test_tbsnav_up_stopped_at_any_moment_of_its_start_exits_cleanly(tmp_path):
+    assert (Path(sysconfig.get_path("purelib")) / "00-tbsnav-hold-signals.pth").exists(), "make install"
+    outcomes: list[tuple[float, int | None, str]] = []
+    for step in range(40):
+        delay = step * 0.01
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        logs = tmp_path / f"run{step}"
+        # A session (process group) of its own, signalled whole, as a terminal's Ctrl-C is.
+        process = subprocess.Popen(
+            [str(_COMMAND), "up", "-l", endpoint, "--log-dir", str(logs)],
+            cwd=REPO,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        time.sleep(delay)  # the moment of the signal is what varies
+        os.killpg(process.pid, signal.SIGINT)
+        _out, err = process.communicate(timeout=30)
+        outcomes.append((delay, process.returncode, err))
+        assert port_free(endpoint), delay
+    tracebacks = [(d, code, err[-800:]) for d, code, err in outcomes if "Traceback" in err or "Fatal" in err]
+    assert [t for t in tracebacks if not _python_s_own_start(t[2])] == [], tracebacks
+    # Killed by the signal before Python set any handler (-2, nothing printed), or stopped cleanly.
+    assert {code for _, code, err in outcomes if not _python_s_own_start(err)} <= {0, -signal.SIGINT}
+    assert sum(code == 0 for _, code, _ in outcomes) >= 30, [(d, c) for d, c, _ in outcomes]
 
 
 @pytest.mark.parametrize(

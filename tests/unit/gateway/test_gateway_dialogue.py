@@ -758,3 +758,12 @@ def test_every_pose_and_plan_the_messages_allow_is_described_and_answered(x, y, 
     far = msgspec.structs.replace(plan(command_id), length_m=length, cost=cost)
     reply = wire(talk.on_plan(far, 0.2, lambda i: describe_object(WORLD, pose, i)))[command_id]
     assert reply["status"] == "ok" and len(reply["message"]) < 1000
+
+
+def test_an_error_about_a_command_from_a_service_that_does_not_serve_it_changes_nothing():
+    talk = Conversation()
+    command_id = started(talk)
+    for sender in ("recorder", "perception", "executive", "gateway"):
+        assert talk.on_error(error(command_id, service=sender, message="FORGED"), 0.1, describe) == {}
+    reply = deliver(talk, command_id, ["grounding", "plan"])[-1][1]
+    assert reply["status"] == "ok" and "FORGED" not in reply["message"]

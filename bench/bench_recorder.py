@@ -25,8 +25,8 @@ from bench.bus_recorders import BARE_TOKEN, DATA, KEYS
 from bench.harness import Measurement, bus_config, free_endpoint, write_section
 from common import codec, messages
 from services.recorder.pump import SamplePump
-from services.recorder.reading import info
-from services.recorder.writer import Recording, Sample
+from services.recorder.reading import info, read_samples
+from services.recorder.writer import DEFAULT_CHUNK_AGE_NS, Recording, Sample
 
 T0 = 1_800_000_000_000_000_000
 DISTINCT = 1000  # payloads cycle through this many distinct messages, so compression sees real variety
@@ -264,6 +264,89 @@ def bus_scenario(
     }
 
 
+# -- what a kill -9 loses, and what closing chunks often costs ---------------------------------------
+
+KILL_RATE = 2_000
+"""Messages a second in the SIGKILL runs (the fault probe's rate)."""
+
+
+def chunk_age_cost(payloads: list[bytes], rate: int, count: int, folder: Path, repeat: int) -> list[str]:
+    """The core writer fed samples stamped ``rate`` a second apart, with 1 s chunks (the old default)
+    and 50 ms ones (the default): time, file size and chunks, taking turns."""
+    n = len(payloads)
+    step = 1_000_000_000 // rate
+    rows = []
+    for age_ns in (1_000_000_000, DEFAULT_CHUNK_AGE_NS):
+        path = folder / f"age{age_ns}.mcap"
+
+        def write(age_ns: int = age_ns, path: Path = path) -> None:
+            target = Recording(path, overwrite=True, chunk_age_ns=age_ns)
+            for i in range(count):
+                target.write(Sample(DATA, payloads[i % n], T0 + i * step))
+            target.finish()
+
+        rows.append((age_ns, path, write))
+    measured = _interleaved([(f"{age / 1e6:g} ms", write) for age, _, write in rows], repeat)
+    peer = measured[0]
+    lines = []
+    for (age_ns, path, _), m in zip(rows, measured, strict=True):
+        chunks = sum(info(path).chunks.values())
+        versus = "" if m is peer else f"{m.median / peer.median:.2f}×"
+        lines.append(
+            f"| {rate:,}/s | {age_ns / 1e6:g} ms | {count:,} | {m.median * 1e3:.0f} | "
+            f"{count / m.median:,.0f} | {path.stat().st_size / 1e6:.2f} | {chunks:,} | {versus} |"
+        )
+    return lines
+
+
+@dataclass(frozen=True)
+class KillRun:
+    """One SIGKILL run: messages sent, kept in the file, and how long before the kill the first lost one
+    was sent (the traffic lost, in seconds)."""
+
+    sent: int
+    kept: int
+    lost_s: float
+
+
+def kill_run(session: zenoh.Session, endpoint: str, out: Path, seconds: float) -> KillRun:
+    """The recorder service as its own process, ``KILL_RATE`` messages a second for ``seconds``, then
+    SIGKILL; what its file holds is read as a file cut short is."""
+    out.unlink(missing_ok=True)
+    command = [sys.executable, "-m", "bench.bus_recorders", "recorder", str(out), endpoint, str(10**9)]
+    env = {k: v for k, v in os.environ.items() if k != "ZENOH_CONFIG"} | {"TBSNAV_LOG": "warning"}
+    process = subprocess.Popen(command, cwd=_REPO, env=env, stdout=subprocess.DEVNULL)
+    try:
+        _wait_for(
+            lambda: any(True for _ in session.liveliness().get(KEYS.alive("recorder"), timeout=0.5)),
+            60,
+            "recorder",
+        )
+        publisher = session.declare_publisher(
+            DATA, reliability=zenoh.Reliability.RELIABLE, congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        payloads = plan_payloads(200)
+        sent_at: list[float] = []
+        start = time.monotonic()
+        while (now := time.monotonic()) < start + seconds:
+            due = start + len(sent_at) / KILL_RATE
+            if now < due:
+                time.sleep(due - now)  # pacing a steady publisher
+            publisher.put(payloads[len(sent_at) % len(payloads)])
+            sent_at.append(time.monotonic())
+        process.kill()
+        killed = time.monotonic()
+        process.wait(timeout=30)
+        publisher.undeclare()
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    kept = sum(1 for s in read_samples(out, keys=DATA, on_damage=lambda _name, _damage: None) if s.payload)
+    lost_s = killed - sent_at[kept] if kept < len(sent_at) else 0.0
+    return KillRun(len(sent_at), kept, lost_s)
+
+
 def run() -> str:
     """Measure and write the recorder section of results.md."""
     header = [
@@ -290,6 +373,16 @@ def run() -> str:
             steady.append(f"| {rate:,}/s | {offered:,} | {dropped:,} | {backlog:,} | {tail * 1e3:.0f} ms |")
         bus_small, small_bus = bus_scenario("small", small_payloads, 100_000, Path(folder), rounds=3)
         bus_large, large_bus = bus_scenario("large", world_payloads(20_000), 5_000, Path(folder), rounds=3)
+        ages = [
+            *chunk_age_cost(small_payloads, KILL_RATE, 20_000, Path(folder), repeat=5),
+            *chunk_age_cost(small_payloads, 20_000, 100_000, Path(folder), repeat=5),
+        ]
+        endpoint = free_endpoint()
+        with (
+            zenoh.open(bus_config("router", endpoint)),
+            zenoh.open(bus_config("client", endpoint)) as session,
+        ):
+            kills = [kill_run(session, endpoint, Path(folder) / "killed.mcap", 2.5) for _ in range(5)]
     lost = sum(small_losses) + sum(large_losses)
     bus_lost = small_bus["lost"] + large_bus["lost"]
     bus_rate = small_bus["medians"]["recorder"]
@@ -332,6 +425,29 @@ def run() -> str:
             f"Samples lost through the bus: {bus_lost}. Goal (200 B through the bus): at least 20,000 "
             f"messages/s and within 2× of the bare peer: {bus_rate:,.0f} messages/s, {bus_ratio:.2f}× "
             f"({'met' if bus_rate >= 20_000 and bus_ratio <= 2 and bus_lost == 0 else 'NOT met'}).",
+            "",
+            f"Killed with SIGKILL while {KILL_RATE:,} messages (216 B) a second arrive through the bus, "
+            "after 2.5 s, 5 runs: what the file holds (read as a file cut short is) against what was sent; "
+            "the traffic lost is how long before the kill the first missing message was sent. The fault "
+            "probe measured 326 and 1,049 messages lost, the last 0.16–0.53 s, with 1 s chunks.",
+            "",
+            "| run | sent | kept | lost | traffic lost |",
+            "|---:|---:|---:|---:|---:|",
+            *[
+                f"| {k + 1} | {r.sent:,} | {r.kept:,} | {r.sent - r.kept:,} | {r.lost_s * 1e3:.0f} ms |"
+                for k, r in enumerate(kills)
+            ],
+            "",
+            f"Median traffic lost: {statistics.median(r.lost_s for r in kills) * 1e3:.0f} ms, most "
+            f"{max(r.lost_s for r in kills) * 1e3:.0f} ms. Goal: at most 100 ms "
+            f"({'met' if max(r.lost_s for r in kills) <= 0.1 else 'NOT met'}).",
+            "",
+            "What closing a chunk every 50 ms (the default, so that a kill loses at most 0.1 s) costs beside "
+            "1 s chunks: the core writer fed samples stamped at the rate shown, taking turns, medians of 5.",
+            "",
+            "| stamped at | chunk age | count | median ms | messages/s | file MB | chunks | time vs 1 s |",
+            "|---:|---:|---:|---:|---:|---:|---:|---:|",
+            *ages,
         ]
     )
     write_section("recorder", "Recorder (bench/bench_recorder.py)", body)

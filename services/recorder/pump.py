@@ -23,8 +23,9 @@ DEFAULT_CAPACITY = 200_000
 """Samples the queue holds before it drops: ten seconds of 20,000 samples a second."""
 DEFAULT_CAPACITY_BYTES = 512 * 1024 * 1024
 """Payload bytes the queue holds before it drops, so that large samples cannot exhaust memory."""
-DEFAULT_TICK_S = 0.1
-"""How often the writer thread wakes when nothing arrives, to close chunks by age and report drops."""
+DEFAULT_TICK_S = 0.025
+"""How often the writer thread wakes when nothing arrives, to close chunks by age and report drops: half
+the chunk age, so that a quiet moment's chunk is on disk within 75 ms of its first sample."""
 
 _REPORT_EVERY_S = 1.0
 log = logging.getLogger("tbsnav.recorder")

@@ -63,8 +63,11 @@ RECORDER_METADATA = "tbsnav.recorder"
 
 DEFAULT_CHUNK_BYTES = 1024 * 1024
 """A chunk is closed once it holds this many bytes of records (before compression)."""
-DEFAULT_CHUNK_AGE_NS = 1_000_000_000
-"""A chunk is closed once its first sample is this old, so that a crash loses about a second at most."""
+DEFAULT_CHUNK_AGE_NS = 50_000_000
+"""A chunk is closed once its first sample is this old (50 ms), so that a recorder killed at any moment
+(SIGKILL, power) loses at most the traffic of its last 0.1 s: the open chunk, and what the pump took
+since its last tick. Its cost, smaller chunks compressed and flushed 20 times a second, is measured by
+``python -m bench recorder`` (docs/recorder.md)."""
 
 # A Message record's bytes besides its data: opcode, length, channel, sequence and two times.
 _MESSAGE_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8

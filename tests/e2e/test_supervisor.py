@@ -456,11 +456,13 @@ def test_tbsnav_up_stopped_at_any_moment_of_its_start_exits_cleanly(tmp_path):
         _out, err = process.communicate(timeout=30)
         outcomes.append((delay, process.returncode, err))
         assert port_free(endpoint), delay
-    tracebacks = [(d, code, err[-800:]) for d, code, err in outcomes if "Traceback" in err or "Fatal" in err]
-    assert [t for t in tracebacks if not _python_s_own_start(t[2])] == [], tracebacks
+    tracebacks = [(d, code, err) for d, code, err in outcomes if "Traceback" in err or "Fatal" in err]
+    ours = [(d, code, err[-1500:]) for d, code, err in tracebacks if not _python_s_own_start(err)]
+    assert ours == [], ours
     # Killed by the signal before Python set any handler (-2, nothing printed), or stopped cleanly.
     assert {code for _, code, err in outcomes if not _python_s_own_start(err)} <= {0, -signal.SIGINT}
-    assert sum(code == 0 for _, code, _ in outcomes) >= 30, [(d, c) for d, c, _ in outcomes]
+    # Once Python itself has started (well within 0.2 s, even on a loaded machine), every stop is clean.
+    assert all(code == 0 for d, code, _ in outcomes if d >= 0.2), [(d, c) for d, c, _ in outcomes]
 
 
 @pytest.mark.parametrize(

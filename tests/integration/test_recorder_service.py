@@ -193,10 +193,10 @@ def test_a_killed_recorder_loses_at_most_its_last_chunk_and_repair_makes_the_fil
     assert damages, "a file killed mid-write has no summary"
     assert kept == [pose_payload(i) for i in range(len(kept))], "what is kept is the stream's start, whole"
     lost = len(sent_at) - len(kept)
-    assert len(kept) > rate // 2  # at least one chunk (closed after 1 s) was complete
-    # The loss is the open chunk: what arrived in its last second or so, nothing earlier.
-    print(f"kept {len(kept)}, lost {lost} sent over the last {killed - sent_at[len(kept)]:.2f} s")
-    assert killed - sent_at[len(kept)] < 1.5, (
+    assert len(kept) > rate // 2  # many chunks (closed every 50 ms) were complete
+    # The loss is the open chunk: what arrived in its last 0.1 s at most, nothing earlier.
+    print(f"kept {len(kept)}, lost {lost} sent over the last {killed - sent_at[len(kept)]:.3f} s")
+    assert killed - sent_at[len(kept)] <= 0.1, (
         f"lost {lost} samples sent over {killed - sent_at[len(kept)]:.2f} s"
     )
     repaired = tmp_path / "repaired.mcap"

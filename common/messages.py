@@ -21,7 +21,8 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 import msgspec
 
 import schemas
-from common.scene import MAX_OBJECTS
+from common.scene import MAX_COORDINATE_M as MAX_SCENE_COORDINATE_M
+from common.scene import MAX_OBJECTS, MAX_YAW_RAD
 from common.tbs import ast
 
 __all__ = [
@@ -68,11 +69,12 @@ __all__ = [
 
 _LARGEST = sys.float_info.max
 
-MAX_COORDINATE_M = 1e6
-"""The largest ``|x|`` or ``|y|`` in metres: 1,000 km from the map's origin is more than any robot's map
-frame, and keeps squares, sums and printed numbers of coordinates small and exact to the millimetre."""
-MAX_ANGLE_RAD = 1e6
-"""The largest ``|yaw|`` taken (radians); every angle is normalised to [-π, π] as it is decoded."""
+MAX_COORDINATE_M = MAX_SCENE_COORDINATE_M
+"""The largest ``|x|`` or ``|y|`` in metres, the scene loader's (room for UTM northings, none for 1e308):
+squares, sums and printed numbers of coordinates stay small and exact to the millimetre."""
+MAX_ANGLE_RAD = MAX_YAW_RAD
+"""The largest ``|yaw|`` taken (radians), the scene loader's; every angle is normalised to [-π, π] as it
+is decoded."""
 MAX_LENGTH_M = 1e8
 """The longest length in metres (a path, a distance, a standoff): 100,000 km."""
 MAX_COST = 1e15

@@ -105,9 +105,16 @@ class Node:
         except MessageError as error:
             return self._failure(f"not sent: {error}", text)
         except QueryFailed as error:
-            return self._failure(_gateway_failure(error, timeout, self.via), text)
+            return self._failure(_gateway_failure(error, timeout, self.via, router=self._has_router()), text)
         assert isinstance(reply, messages.CommandReply)  # the asker decodes only that
         return reply
+
+    def _has_router(self) -> bool:
+        """Whether this session is connected to a router now (which the chat's errors name apart)."""
+        try:
+            return any(True for _ in self.session.info.routers_zid())
+        except Exception:  # a closed session: no router either way
+            return False
 
     def declare_stop(self) -> None:
         """Declare the publisher of :meth:`stop_robot` now (a node declares everything when it starts)."""
@@ -239,12 +246,18 @@ class Node:
         self._stop_publisher = None
 
 
-def _gateway_failure(error: QueryFailed, timeout: float, via: str | None) -> str:
+def _gateway_failure(error: QueryFailed, timeout: float, via: str | None, *, router: bool) -> str:
+    """Words for a query to the gateway that failed; ``router``: whether this session still has a router."""
     where = via or "no router configured"
     if error.reason == "unreachable":
+        if router:
+            return (
+                f"the gateway is not reachable ({where}): the router is there, but no gateway answers "
+                f"{error.key}. Is the gateway running (`tbsnav status`), or did it crash?"
+            )
         return (
-            f"the gateway is not reachable ({where}): nobody answers {error.key} (no router there, or "
-            "no gateway behind it). Is `tbsnav up` running?"
+            f"the gateway is not reachable ({where}): no router there, the connection to it is lost. "
+            "Is `tbsnav up` running?"
         )
     if error.reason == "no_reply":
         return f"the gateway did not answer within {timeout:g} s ({where}, {error.key})"

@@ -58,6 +58,7 @@ def test_after_the_gateway_and_then_the_router_are_killed_the_chat_says_the_gate
             reply = client.send("Navigate to the car")
             assert not client.answered(reply) and reply.status == "error"
             assert reply.message.startswith(f"the gateway is not reachable ({endpoint})"), reply.message
+            assert "the router is there, but no gateway answers" in reply.message, reply.message
             # The command line says the same, on the same router.
             result = run_tbsnav(["chat", "-e", endpoint, "--robot", robot, "--send", "Navigate to the car"])
             assert result.returncode == 1
@@ -66,9 +67,11 @@ def test_after_the_gateway_and_then_the_router_are_killed_the_chat_says_the_gate
             ), result.stdout
             os.kill(router.pid, signal.SIGKILL)
             router.wait(timeout=10)
+            wait_until(lambda: not any(True for _ in session.info.routers_zid()), what="the router gone")
             reply = client.send("Navigate to the car")  # a session whose router is gone: nothing, at once
             assert reply.status == "error"
             assert reply.message.startswith(f"the gateway is not reachable ({endpoint})"), reply.message
+            assert "no router there, the connection to it is lost" in reply.message, reply.message
     finally:
         for process in (gateway, perception, router):
             if process is not None:

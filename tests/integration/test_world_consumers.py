@@ -45,7 +45,8 @@ def bad_world(fault: str) -> tuple[messages.WorldModel, str]:
         return world, "objects[14].polygon: the outline crosses or touches itself at (16, 15.5)"
     if fault == "huge coordinate":
         car.polygon[1][0] = 1e308
-        return world, "objects[14].polygon[1][0]: 1e+308 is beyond ±1e+07 m"
+        # Refused where the message is decoded (its index named), before the loader sees it.
+        return world, "objects[14].polygon[1][0]: expected a number at most 10,000,000"
     if fault == "far outside":
         world.objects[14] = msgspec.structs.replace(
             car, polygon=[[5000.0, 5000.0], [5001.0, 5000.0], [5001.0, 5001.0]]
@@ -136,7 +137,7 @@ def test_a_bad_world_is_refused_naming_object_and_field_and_the_last_good_one_st
         put(bus, keys.world, world)
         error = errors.next(lambda m: m.reason == "malformed")
         assert words in error.message and error.key == keys.world
-        if fault != "too many objects":
+        if fault not in ("too many objects", "huge coordinate"):
             assert "(object id '15')" in error.message
         else:
             assert f"{MAX_OBJECTS}" in error.message

@@ -70,7 +70,8 @@ def test_a_pose_beyond_the_ranges_is_refused_saying_which_and_readably(x, yaw):
     with pytest.raises(MessageError) as caught:
         codec.decode(payload, messages.RobotPose)
     detail = caught.value.detail
-    assert detail.startswith("x: " if far else "yaw: ") and "1,000,000" in detail and len(detail) < 80
+    bound = messages.MAX_COORDINATE_M if far else messages.MAX_ANGLE_RAD
+    assert detail.startswith("x: " if far else "yaw: ") and f"{bound:,.0f}" in detail and len(detail) < 80
 
 
 VALID = [
@@ -178,12 +179,12 @@ OBJECT = {"id": "a", "polygon": [[0, 0], [1, 0], [1, 1]], "labels": {"Car": 1.0}
         (
             msgpack.packb(envelope(x=math.nan, y=2.0, yaw=0.0)),
             "invalid",
-            "x: expected a number at least -1,000,000",
+            "x: expected a number at least -10,000,000",
         ),
         (
             msgpack.packb(envelope(x=1.0, y=-math.inf, yaw=0.0)),
             "invalid",
-            "y: expected a number at least -1,000,000",
+            "y: expected a number at least -10,000,000",
         ),
         (msgpack.packb(envelope(x=1.0, y=2.0, yaw=0.0, z=1)), "invalid", "unknown field 'z'"),
         (msgpack.packb({**envelope(x=1.0, y=2.0, yaw=0.0), "stamp_ns": -1}), "invalid", "stamp_ns"),
@@ -280,7 +281,7 @@ def test_encode_refuses_invalid_records():
     with pytest.raises(MessageError) as caught:
         codec.encode(messages.RobotPose(stamp_ns=1, source="t", x=math.nan, y=0.0, yaw=0.0))
     assert (
-        caught.value.reason == "invalid" and caught.value.detail == "x: expected a number at least -1,000,000"
+        caught.value.reason == "invalid" and caught.value.detail == "x: expected a number at least -10,000,000"
     )
     with pytest.raises(MessageError) as caught:
         codec.encode(messages.RobotPose(stamp_ns=1, source="", x=1.0, y=0.0, yaw=0.0))

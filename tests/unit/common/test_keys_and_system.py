@@ -200,3 +200,11 @@ def test_dangling_declarations_are_found():
         parse_system({"start_order": [], "services": {"a": {}}})
     with pytest.raises(DeclarationError, match="does not declare publishes 'plan'"):
         system.service("a").find("publishes", "plan")
+
+
+def test_the_service_of_an_error_key_is_read_from_the_key_alone():
+    keys = Keys("robot1")
+    assert keys.service_from_error("tbsnav/robot1/error/planning") == "planning"
+    for other in ("tbsnav/robot2/error/planning", "tbsnav/robot1/error/", "tbsnav/robot1/error/a/b"):
+        with pytest.raises(ValueError, match="not an error key"):
+            keys.service_from_error(other)

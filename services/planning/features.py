@@ -7,7 +7,6 @@ from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import fftconvolve
 
 from common.geometry import centroid, convex_envelope, nearest_axis
 from common.labels import label_key
@@ -162,8 +161,8 @@ def base_features(maps: WorldMaps) -> NDArray[np.float64]:
     exposure = []
     for radius in _EXPOSURE_RADII_M:
         kernel = _disc(radius / grid.resolution)
-        # Outside the planning area counts as open ground (zero padding of fftconvolve).
-        covered = fftconvolve(occupied, kernel, mode="same") / kernel.sum()
+        # Outside the planning area counts as open ground (zero padding of the convolution).
+        covered = _convolve_same(occupied, kernel) / kernel.sum()
         exposure.append(np.clip(1.0 - covered, 0.0, 1.0))
     enclosed = 1.0 - exposure[0]
     return np.stack([np.ones(shape), *terrain, unknown, *proximity, cover, 1.0 - cover, *exposure, enclosed])
@@ -233,3 +232,16 @@ class LandmarkFeatures:
 def landmark_features(maps: WorldMaps, k: int, frame: ViewFrame) -> NDArray[np.float64]:
     """Features relative to landmark ``k`` seen in ``frame``: ``(len(LANDMARK_FEATURES), H, W)`` in [0, 1]."""
     return LandmarkFeatures(maps, k, frame).stack()
+
+
+def _convolve_same(image: NDArray[np.float64], kernel: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The convolution of ``image`` with ``kernel``, zero-padded, cut to the image's shape and centred
+    (scipy's ``fftconvolve(mode="same")``), by numpy's FFT: importing scipy.signal for it cost planning
+    a second of every start (five on a loaded machine), and a restart after a crash waits for it."""
+    rows, cols = image.shape
+    k_rows, k_cols = kernel.shape
+    full = (rows + k_rows - 1, cols + k_cols - 1)
+    product = np.fft.rfft2(image, full) * np.fft.rfft2(kernel, full)
+    convolved = np.fft.irfft2(product, full)
+    top, left = (k_rows - 1) // 2, (k_cols - 1) // 2
+    return convolved[top : top + rows, left : left + cols]

@@ -280,9 +280,8 @@ def test_a_command_nested_deeper_than_the_stack_is_too_deep():
 def test_encode_refuses_invalid_records():
     with pytest.raises(MessageError) as caught:
         codec.encode(messages.RobotPose(stamp_ns=1, source="t", x=math.nan, y=0.0, yaw=0.0))
-    assert (
-        caught.value.reason == "invalid" and caught.value.detail == "x: expected a number at least -10,000,000"
-    )
+    assert caught.value.reason == "invalid"
+    assert caught.value.detail == "x: expected a number at least -10,000,000"
     with pytest.raises(MessageError) as caught:
         codec.encode(messages.RobotPose(stamp_ns=1, source="", x=1.0, y=0.0, yaw=0.0))
     assert caught.value.detail.startswith("source: expected a string of at least 1 character")

@@ -73,6 +73,9 @@ _ANY_MESSAGE = msgspec.msgpack.Decoder(
     dec_hook=messages.dec_hook,
 )
 _PLAIN = msgspec.msgpack.Decoder()
+_TOP_LEVEL = msgspec.msgpack.Decoder(dict[Any, msgspec.Raw])
+_GOT = re.compile(r"got `([^`]+)`")
+_SMALL_BYTES = 64 * 1024
 
 
 @cache
@@ -180,15 +183,25 @@ def _refusal(
     bare: bool,
 ) -> MessageError:
     """Why a payload the records refused is no message: the plain structure is looked at only now."""
+    # Only the top level is unpacked (its values skipped over as raw bytes): a refused 100,000-object
+    # world unpacked whole took 2.7 s here, stalling the service that refused it.
     try:
-        document = _PLAIN.decode(payload)
+        document = _TOP_LEVEL.decode(payload)
+    except msgspec.ValidationError as error:
+        if len(payload) <= _SMALL_BYTES:  # small enough to unpack whole and say how deep it goes
+            return _not_a_map(payload, problem)
+        got = _GOT.search(str(error))
+        kind = _kinds(got.group(1)) if got else "something else"
+        return MessageError("not_a_map", f"expected a msgpack map, got {kind}")
     except RecursionError:
         return MessageError("too_deep", "nested too deep to unpack")
     except Exception:  # such as an unhashable map key: the records' words stand
         return MessageError("invalid", _in_words(problem))
-    if not isinstance(document, dict):
-        return MessageError("not_a_map", f"expected a msgpack map, got {_kind(document)}")
-    schema = document.get("schema")
+    raw = document.get("schema")
+    try:
+        schema = None if raw is None else _PLAIN.decode(raw)
+    except Exception:
+        schema = None
     if schema is None and bare and expected is not None:
         schema = messages.schema_of(expected[0])  # a bare map is taken as the expected record
     if not isinstance(schema, str):
@@ -200,6 +213,16 @@ def _refusal(
     if expected is not None and messages.RECORDS[schema] not in expected:
         return _unexpected(schema, expected)
     return MessageError("invalid", _in_words(problem), schema)
+
+
+def _not_a_map(payload: bytes | bytearray | memoryview, problem: str) -> MessageError:
+    try:
+        document = _PLAIN.decode(payload)
+    except RecursionError:
+        return MessageError("too_deep", "nested too deep to unpack")
+    except Exception:  # such as an unhashable map key: the records' words stand
+        return MessageError("invalid", _in_words(problem))
+    return MessageError("not_a_map", f"expected a msgpack map, got {_kind(document)}")
 
 
 def _not_msgpack(problem: str) -> str:

@@ -325,3 +325,16 @@ def test_own_fields_leave_out_the_envelope():
         "source": "t",
         **codec.own_fields(pose),
     }
+
+
+def test_a_world_of_too_many_objects_is_refused_by_the_count_alone():
+    world = msgpack.unpackb(VALID[0])
+    world["objects"] = world["objects"][:1] * 100_000
+    with pytest.raises(MessageError) as caught:
+        codec.decode(msgpack.packb(world), messages.WorldModel)
+    assert caught.value.reason == "invalid" and caught.value.schema == "tbsnav.WorldModel/1"
+    assert caught.value.detail == "objects: expected a list of at most 1000 items"
+    big_list = msgpack.packb([world["objects"][0]] * 100_000)
+    with pytest.raises(MessageError, match="expected a msgpack map, got a list") as caught:
+        codec.decode(big_list)
+    assert caught.value.reason == "not_a_map"

@@ -432,7 +432,8 @@ _COMMAND = Path(sys.executable).parent / "tbsnav"
 def _python_s_own_start(err: str) -> bool:
     """Whether a traceback lies wholly in the interpreter's own first imports, before any file of the
     virtual environment runs (where no program can set a handler; deploy/python/README.md)."""
-    return "Traceback" in err and 'File "/' not in err  # frozen modules only: no file on disk has run
+    in_python = any(mark in err for mark in ("Fatal Python error: init_", "<frozen site>"))
+    return in_python and "site-packages" not in err and str(REPO) not in err
 
 
 def test_tbsnav_up_stopped_at_any_moment_of_its_start_exits_cleanly(tmp_path):

@@ -19,6 +19,7 @@ import zenoh
 from bench.bench_startup import _Up
 from bench.harness import write_section
 from common import codec, messages
+from common.fair import share_of
 from common.keys import Keys
 from common.tbs import parse
 from services.gateway.chat import ChatClient
@@ -130,7 +131,7 @@ def _flood(up: _Up) -> tuple[float, list[float], int]:
             keys.grounding,
             lambda s: (
                 taken.append("x")
-                if codec.decode(s.payload.to_bytes(), messages.Grounding).client == "flood"
+                if codec.decode(s.payload.to_bytes(), messages.Grounding).share == share_of("flood")
                 else None
             ),
         )

@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import hashlib
 import threading
 from collections import OrderedDict, deque
 from typing import Generic, TypeVar
 
-__all__ = ["FairQueue"]
+__all__ = ["FairQueue", "share_of"]
 
 T = TypeVar("T")
+
+
+def share_of(client: str) -> str:
+    """An opaque name of a client's share, to pass on in messages others read: its digest, not the id
+    (a client's id continues its dialogue with the gateway, so it is not shown to other services)."""
+    return hashlib.blake2b(client.encode(), digest_size=8).hexdigest()
 
 
 class FairQueue(Generic[T]):

@@ -418,11 +418,12 @@ class Grounding(_Stamped, tag=schemas.GROUNDING, kw_only=True):
 
     command_id: CommandId
     text: Annotated[str, msgspec.Meta(max_length=100_000)] = ""
-    client: Annotated[
+    share: Annotated[
         str,
         msgspec.Meta(
-            max_length=128,
-            description="The command's client (Command.client): planning takes them in turns per client.",
+            max_length=64,
+            description="Whose turn the grounding is planned in: a digest of the command's client "
+            "(common.fair.share_of), never the client's id itself, which answers its clarifications.",
         ),
     ] = ""
     command: TbsCommand

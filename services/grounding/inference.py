@@ -227,7 +227,7 @@ class GroundingResult:
         *,
         source: str,
         deadline_ns: int | None = None,
-        client: str = "",
+        share: str = "",
     ) -> messages.Grounding:
         """The ``tbsnav.Grounding/1`` message of this result, from ``source``, stamped now."""
         return messages.Grounding(
@@ -235,7 +235,7 @@ class GroundingResult:
             source=source,
             command_id=command_id,
             text=text,
-            client=client,
+            share=share,
             command=self.command,
             pose=pose_record(self.pose),
             world_seq=self.world_seq,

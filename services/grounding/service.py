@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from common import messages
 from common.bus import QueryFailed, Service, WorldAndPose, service_main
 from common.codec import now_ns
+from common.fair import share_of
 from common.keys import Keys
 from common.pathcost import PathCostQuery, costs_from_rows, query_to_message
 from common.scene import Pose
@@ -168,7 +169,7 @@ class GroundingService(Service):
                 message.text,
                 source=self.name,
                 deadline_ns=message.deadline_ns,
-                client=message.client,
+                share=share_of(message.client),
             )
         )
 

@@ -91,7 +91,7 @@ class PlanningService(Service):
         self.plans = self.publisher("plan")
         self.views = self.publisher("view")
         # Groundings are planned in turns per client (the command's): a flood waits behind itself.
-        self.subscribe_fair("grounding", self.on_grounding, share=lambda grounding: grounding.client)
+        self.subscribe_fair("grounding", self.on_grounding, share=lambda grounding: grounding.share)
         self.latest = WorldAndPose(self, on_new_world=self.on_world)
         self.answer("path_cost", self.on_path_cost)
         self.answer("costmap", self.on_costmap)

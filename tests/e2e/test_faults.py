@@ -14,6 +14,7 @@ from support import wait_until
 
 import schemas
 from common import codec, messages
+from common.fair import share_of
 from common.keys import Keys
 from common.tbs import parse
 
@@ -84,7 +85,7 @@ def test_a_flood_of_commands_from_one_client_waits_behind_itself(system, session
         keys.grounding,
         lambda s: (
             flooded.put(g.command_id)
-            if (g := codec.decode(s.payload.to_bytes(), messages.Grounding)).client == "flood"
+            if (g := codec.decode(s.payload.to_bytes(), messages.Grounding)).share == share_of("flood")
             else None
         ),
     )

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from common.fair import FairQueue
+from common.fair import FairQueue, share_of
 
 pytestmark = pytest.mark.unit
 
@@ -38,3 +38,8 @@ def test_every_item_comes_out_once_in_its_share_s_order(pushes):
     assert turns.pop() is None and sorted(out) == sorted(pushes)
     for share in "abcd":
         assert [v for s, v in out if s == share] == [v for s, v in pushes if s == share]
+
+
+def test_a_share_s_name_in_messages_is_a_digest_of_the_client():
+    assert share_of("chat-1a2b") == share_of("chat-1a2b") != share_of("chat-1a2c")
+    assert "chat" not in share_of("chat-1a2b") and len(share_of("x" * 128)) == 16

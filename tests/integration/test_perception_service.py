@@ -156,7 +156,8 @@ def test_a_pose_outside_the_world_is_refused_naming_the_field_and_the_robot_stay
     before = client.asker("world").ask(timeout=5.0)
     publisher = client.publisher("pose_set")
     wait_until(lambda: publisher.matched, what="perception to subscribe pose_set")
-    publisher.put(pose_message(1e308, 0.0, 0.0))  # refused as it is decoded: no robot has such a map
+    # Refused as it is decoded (no robot has such a map): sent unchecked, as a faulty sender would.
+    publisher.put_encoded(codec.encode(pose_message(1e308, 0.0, 0.0), validate=False))
     error = errors.next()
     assert error.reason == "malformed" and error.key == keys.pose_set
     assert error.message == "invalid: x: expected a number at most 10,000,000"
@@ -167,7 +168,8 @@ def test_a_pose_outside_the_world_is_refused_naming_the_field_and_the_robot_stay
         "pose_set refused: x: 100 lies outside the world's bounds, x in [-2, 24]; "
         "the robot stays at (10, 0, yaw 1.5708)"
     )
-    publisher.put(pose_message(10.0, 1.0, 1e9))
+    spun = {"schema": schemas.ROBOT_POSE, "stamp_ns": 1, "source": "tester", "x": 10.0, "y": 1.0, "yaw": 1e9}
+    publisher.put_encoded(msgpack.packb(spun))  # raw: a record built here would normalise its yaw
     assert "yaw: expected a number at most 1,000" in errors.next().message
     pose = client.asker("pose").ask(timeout=5.0)
     assert (pose.x, pose.y, pose.yaw) == (10.0, 0.0, 1.5708)

@@ -56,7 +56,8 @@ def test_without_a_gateway_a_command_is_an_error_reply_from_the_view(session_fac
     reply = link.send("navigate to the car", "console-test")
     assert isinstance(reply, messages.CommandReply)
     assert reply.status == "error" and reply.source == "console"
-    assert "the gateway is not reachable" in reply.message and "Is `tbsnav up` running?" in reply.message
+    assert "the gateway is not reachable" in reply.message
+    assert "the router is there, but no gateway answers" in reply.message  # it says which is missing
     assert reply.text == "navigate to the car"
     # Text the gateway would refuse anyway is refused before it is sent.
     reply = link.send("x" * 100_001, "console-test")

@@ -578,14 +578,14 @@ class CommandReply(_Stamped, tag=schemas.COMMAND_REPLY, kw_only=True):
         str | None,
         msgspec.Meta(
             description="For a timeout: the service whose answer was awaited first (grounding, or planning "
-            "once the grounding was in)."
+            "once the grounding was in); for an error said at once, the first needed service not alive."
         ),
     ] = None
     missing_services: Annotated[
         list[str],
         msgspec.Meta(
             description="For a timeout: the needed services whose liveliness token was missing at the "
-            "deadline."
+            "deadline; for an error said at once, those missing then."
         ),
     ] = []
     missing_services_at_send: Annotated[

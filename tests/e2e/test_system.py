@@ -115,7 +115,7 @@ def test_two_clients_at_once_get_their_own_replies(system, session):
         assert replies[name].goal.id == offline_goal(text)
 
 
-def test_killed_planning_gives_a_timeout_naming_planning(tmp_path):
+def test_killed_planning_is_named_in_a_timeout_and_then_at_once(tmp_path):
     # --crash-limit 1: the supervisor leaves a dead service dead, so that the gateway must notice it.
     running = start_system(tmp_path, "--with", "gateway=--deadline=3", "--crash-limit", "1")
     try:
@@ -123,17 +123,27 @@ def test_killed_planning_gives_a_timeout_naming_planning(tmp_path):
             client = running.client(session)
             assert client.send("Navigate to Car behind of Grass").status in ("ok", "clarify")
             os.kill(running.pids["planning"], signal.SIGKILL)
+            first = client.send("Navigate to Building left of Traffic Cone")
+            # Sent before the gateway saw the token go, it waits for its deadline and names planning there;
+            # sent after, it is answered at once.
+            if first.status == "timeout":
+                assert first.stage == "planning" and first.missing_messages == ["plan"]
+                assert "planning" in first.missing_services
+                assert "grounded, but no plan from planning" in first.message
+                (line,) = [line for line in running.log("gateway").splitlines() if first.command_id in line]
+                assert (
+                    "WARNING" in line
+                    and "timed out" in line
+                    and "not alive at the deadline: planning" in line
+                )
+            else:
+                assert first.status == "error" and first.message.startswith("planning is not alive"), first
+            # Once the gateway knows planning is gone, a command is answered at once (no 3 s wait), naming it.
             reply = client.send("Navigate to Building left of Traffic Cone")
-        assert reply.status == "timeout", reply
-        assert reply.stage == "planning" and reply.missing_messages == ["plan"]
-        assert "planning" in reply.missing_services
-        # Whether the gateway saw the token go before the command left depends on the bus; it is named
-        # either way, at the deadline.
-        assert set(reply.missing_services_at_send) <= {"planning"}
-        assert "grounded, but no plan from planning" in reply.message
-        # At the default log level the timeout is the one line about this command in the gateway's log.
-        (line,) = [line for line in running.log("gateway").splitlines() if reply.command_id in line]
-        assert "WARNING" in line and "timed out" in line and "not alive at the deadline: planning" in line
+            assert reply.status == "error", reply
+            assert reply.message.startswith("planning is not alive (no liveliness token)"), reply.message
+            assert reply.stage == "planning" and reply.missing_services == ["planning"]
+            assert reply.missing_messages == [] and reply.goal is None  # nothing was sent to wait for
     finally:
         code, out = running.stop()
     assert code == 0, out

@@ -338,3 +338,32 @@ def test_a_world_of_too_many_objects_is_refused_by_the_count_alone():
     with pytest.raises(MessageError, match="expected a msgpack map, got a list") as caught:
         codec.decode(big_list)
     assert caught.value.reason == "not_a_map"
+
+
+def _request(goals: int, landmarks: int) -> bytes:
+    return msgpack.packb(
+        {
+            "schema": "tbsnav.PathCostRequest/1", "stamp_ns": 1, "source": "grounding", "request_id": "r",
+            "goals": [str(k) for k in range(goals)], "landmarks": [f"l{k}" for k in range(landmarks)],
+            "mode": None, "path_relation": None, "pose": {"x": 0.0, "y": 0.0, "yaw": 0.0},
+        }
+    )  # fmt: skip
+
+
+def test_queries_too_big_to_serve_are_refused_as_they_are_decoded_saying_how_big():
+    assert len(codec.decode(_request(256, 16), messages.PathCostRequest).goals) == 256  # grounding's largest
+    with pytest.raises(MessageError, match=r"landmarks: expected a list of at most 32 items"):
+        codec.decode(_request(1000, 1000), messages.PathCostRequest)
+    with pytest.raises(MessageError, match=r"1,000 goals × 10 landmarks = 10,000 pairs, more than the 8,192"):
+        codec.decode(_request(1000, 10), messages.PathCostRequest)
+    drive = {"schema": "tbsnav.DriveRequest/1", "stamp_ns": 1, "source": "executive", "speed_mps": 1.0}
+    with pytest.raises(MessageError, match=r"waypoints: expected a list of at most 20000 items"):
+        codec.decode(msgpack.packb({**drive, "waypoints": [[0.0, 0.0]] * 20_001}), messages.DriveRequest)
+    with pytest.raises(MessageError, match=r"waypoints\[0\]\[0\]: expected a number at most 10,000,000"):
+        codec.decode(msgpack.packb({**drive, "waypoints": [[1e308, 0.0]]}), messages.DriveRequest)
+    cost_map = {
+        "schema": "tbsnav.CostMap/1", "stamp_ns": 1, "source": "planning", "request_id": "r",
+        "origin": [0.0, 0.0], "resolution": 0.5, "width": 3, "height": 2, "costs": [1.0] * 5,
+    }  # fmt: skip
+    with pytest.raises(MessageError, match=r"costs has 5 cells, not width × height = 6"):
+        codec.decode(msgpack.packb(cost_map), messages.CostMap)

@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import expit
 
 from common.errors import UserError
 from common.system import DEPLOY_DIR
@@ -151,9 +150,19 @@ def applicability(
     v, c = acceptability_vector(weights, relation)
     values = linear_scores(pairs, weights.features, v)
     np.add(values, c, out=values)
-    expit(values, out=values)
+    _logistic_in_place(values)
     values[np.arange(len(references)), references] = 0.0
     return values
+
+
+def _logistic_in_place(values: NDArray[np.float64]) -> None:
+    """σ(x) = 1 / (1 + e^-x) in place, by numpy, as scipy.special's expit computes it (importing
+    scipy.special cost every grounding start a second on a loaded machine); e^-x overflowing gives 0."""
+    np.negative(values, out=values)
+    with np.errstate(over="ignore"):
+        np.exp(values, out=values)
+    np.add(values, 1.0, out=values)
+    np.reciprocal(values, out=values)
 
 
 def weights_to_json(weights: RelationWeights, extra: Mapping[str, Any] | None = None) -> str:

@@ -88,8 +88,15 @@ def test_the_contract_limits_are_in_the_files():
     command = schemas.load(schemas.COMMAND)
     assert command["properties"]["command"] == {"$ref": "#/$defs/TbsCommand"}
     assert command["$defs"]["TbsConstraint"]["anyOf"][1]["properties"]["args"]["maxItems"] == 2
-    pose = schemas.load(schemas.ROBOT_POSE)["properties"]["x"]
-    assert pose["maximum"] == sys.float_info.max  # finite: NaN and infinities are refused
+    pose = schemas.load(schemas.ROBOT_POSE)["properties"]
+    # A range a robot means (NaN and infinities fail it too): the scene loader's 10,000 km and 1,000 rad.
+    assert (pose["x"]["minimum"], pose["x"]["maximum"]) == (
+        -messages.MAX_COORDINATE_M,
+        messages.MAX_COORDINATE_M,
+    )
+    assert pose["yaw"]["maximum"] == messages.MAX_ANGLE_RAD == 1000
+    request = schemas.load(schemas.PATH_COST_REQUEST)["properties"]
+    assert request["landmarks"]["maxItems"] == messages.MAX_PATH_COST_LANDMARKS
 
 
 def test_every_declared_schema_has_a_record():

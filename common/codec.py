@@ -289,6 +289,8 @@ def _in_words(problem: str) -> str:
 
 def _number(text: str) -> str:
     """A bound as people read it: ``1,000,000``, ``0.5``, ``1e+15``."""
+    if text.lstrip("-").isdigit():
+        return f"{int(text):,}"  # a count or stamp, exactly
     try:
         value = float(text)
     except ValueError:

@@ -93,7 +93,7 @@ def test_every_message_type_gets_its_own_schema_record(schema):
 keys = st.lists(
     st.text(st.characters(exclude_categories=["Cs"]), min_size=1, max_size=8), min_size=1, max_size=4
 )
-message_payloads = st.builds(pose_payload, st.floats(-1e6, 1e6), st.integers(0, 2**63))
+message_payloads = st.builds(pose_payload, st.floats(-1e6, 1e6), st.integers(0, messages.MAX_COUNT))
 
 
 @settings(max_examples=60, deadline=None)

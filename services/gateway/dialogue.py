@@ -50,7 +50,9 @@ class ConversationSettings:
     ``search_deadline_s``: the same for a search, which drives the robot round.
     ``clarify_ratio``: ask which object is meant when the second goal's
     probability is at least this fraction of the first's. ``candidates``: how
-    many objects a clarify (or ok) reply lists. ``clarify_ttl_s``: how long a
+    many objects a clarify (or ok) reply lists at most; ``plausible_share``: an object is listed only
+    when its probability is at least this share of the likeliest's (a person does not offer the
+    asphalt at p = 0.01 for "the mailbox"). ``clarify_ttl_s``: how long a
     client's next message may still answer a clarify reply. ``remembered``:
     how many answered command ids are kept, so that a late or duplicate
     message about one is recognised and ignored. ``max_clarifications``: open
@@ -63,6 +65,7 @@ class ConversationSettings:
     search_deadline_s: float = 900.0
     clarify_ratio: float = 0.75
     candidates: int = 3
+    plausible_share: float = 0.1
     clarify_ttl_s: float = 300.0
     remembered: int = 10_000
     max_clarifications: int = 10_000
@@ -262,6 +265,22 @@ def interpret_choice(text: str, candidates: Sequence[Candidate], world_ids: Sequ
     return word if word in ids else None
 
 
+def looks_like_a_choice(text: str) -> bool:
+    """Whether ``text`` reads as an answer to a question ("2", "the first one", "#3"), not as a command."""
+    words = re.findall(r"[a-z0-9]+", text.lower().replace("#", " "))
+    meaningful = [w for w in words if w not in _FILLER]
+    if words and words[0] in _OBJECT_WORDS and len(words) == 2:
+        return True
+    return len(meaningful) == 1 and (meaningful[0] in _ORDINALS or meaningful[0].isdigit())
+
+
+NO_QUESTION = (
+    'there is no question to answer: {text} would answer one ("Which car do you mean?"), and none '
+    "is open{expired}. Type a command, e.g. navigate to the car"
+)
+"""The reply to a bare answer when no clarify reply is waiting for one."""
+
+
 # --- the conversation ------------------------------------------------------------------------------
 
 GROUNDING_SERVICE = "grounding"
@@ -397,7 +416,19 @@ class Conversation:
         try:
             command = parse(text)
         except UserError as error:
-            return self._answered_at_once(self.refusal(command_id, str(error), text))
+            if not looks_like_a_choice(text):
+                return self._answered_at_once(self.refusal(command_id, str(error), text))
+            if clarification is not None and clarification.expires >= now:
+                # An answer that names none of the choices leaves the question open for the next try.
+                self.clarifications[client] = clarification
+                count = len(clarification.candidates)
+                message = (
+                    f"{_shown(text.strip())} is none of the choices: answer 1 to {count} or an object id"
+                )
+            else:
+                expired = "" if clarification is None else " (the last one expired)"
+                message = NO_QUESTION.format(text=_shown(text.strip()), expired=expired)
+            return self._answered_at_once(self.refusal(command_id, message, text))
         if command.action == "search":
             unavailable = self._unavailable(command_id, text, command, now)
             if unavailable is not None:
@@ -775,7 +806,7 @@ class Conversation:
         goal = grounding.goal
         landmark = grounding.path_landmark
         others = [d for d in grounding.goal_distribution if d.id != goal.id]
-        candidates = self._candidates(others, describe, first_index=2)
+        candidates = self._candidates(others, describe, first_index=2, likeliest=goal.probability)
         mode = pending.command.mode
         how = f" {mode}" if mode else ""
         via = ""
@@ -855,9 +886,20 @@ class Conversation:
         )
 
     def _candidates(
-        self, distribution: Sequence[messages.ScoredObject], describe: Describe, first_index: int = 1
+        self,
+        distribution: Sequence[messages.ScoredObject],
+        describe: Describe,
+        first_index: int = 1,
+        likeliest: float | None = None,
     ) -> list[Candidate]:
-        chosen = distribution[: self.settings.candidates]
+        """The plausible objects to offer: at most ``candidates``, each at least ``plausible_share`` of the
+        likeliest's probability (the answer's in an ok reply, the first's in a clarify)."""
+        if not distribution:
+            return []
+        floor = self.settings.plausible_share * (
+            distribution[0].probability if likeliest is None else likeliest
+        )
+        chosen = [d for d in distribution[: self.settings.candidates] if d.probability >= floor]
         return [Candidate(first_index + i, d.id, d.probability, describe(d.id)) for i, d in enumerate(chosen)]
 
     def _reply(

@@ -43,7 +43,7 @@ SOURCE = "console"
 COOKIE = "tbsnav_console"
 """The cookie that carries the token after the first page load (so the page's files and socket carry it)."""
 
-STATIC_FILES = {"console.css": "text/css", "console.js": "text/javascript"}
+STATIC_FILES = {"console.css": "text/css", "console.js": "text/javascript", "map.js": "text/javascript"}
 """The page's files besides index.html, and their content types."""
 
 MAX_SOCKET_MESSAGE = 256 * 1024
@@ -159,6 +159,8 @@ class Console:
         self._tasks: set[asyncio.Future[Any]] = set()
         self._runner: web.AppRunner | None = None
         self.port: int | None = None
+        self.mounts: list[Callable[[web.Application], None]] = []
+        """Further pages to add to the application (the teach and study pages), each given the app."""
 
     # -- the hand-off from the bus --
     def deliver(self, kind: str, record: Any) -> None:
@@ -247,6 +249,8 @@ class Console:
         for name in STATIC_FILES:
             app.router.add_get(f"/{name}", self._static)
         app.router.add_get("/ws", self._socket)
+        for mount in self.mounts:
+            mount(app)
         return app
 
     def _allowed_hosts(self) -> set[str] | None:
@@ -280,6 +284,9 @@ class Console:
         if request.path == "/ws" and origin is not None and origin != f"{request.scheme}://{request.host}":
             return web.Response(status=403, text=f"a page from {origin} may not use this console\n")
         response = await handler(request)
+        if self.settings.token and request.query.get("token") and isinstance(response, web.Response):
+            # Any page opened with the token (/teach?token=…, /study?token=…) keeps it for its requests.
+            response.set_cookie(COOKIE, self.settings.token, httponly=True, samesite="Strict")
         response.headers["Cache-Control"] = "no-store"
         response.headers["X-Content-Type-Options"] = "nosniff"
         response.headers["Referrer-Policy"] = "no-referrer"

@@ -348,6 +348,41 @@ def test_clarification_expires_and_a_new_command_replaces_it():
     assert isinstance(late, Reply) and late.message.status == "error"  # "1" is not a command
 
 
+@pytest.mark.parametrize("text", ["2", "the first one", "#3", "second", "object 15"])
+def test_an_answer_with_no_question_open_says_there_is_no_question(text):
+    talk = Conversation(ConversationSettings())
+    reply = talk.receive(text, "c1", now=0.0)
+    assert isinstance(reply, Reply) and reply.message.status == "error"
+    assert "no question to answer" in reply.message.message and "syntax error" not in reply.message.message
+    assert f"{text!r} would answer one" in reply.message.message  # quoted once
+
+
+def test_an_answer_after_the_question_expired_says_so():
+    talk = Conversation(ConversationSettings(clarify_ttl_s=10))
+    first = talk.receive("Navigate to the car", "c1", now=0.0)
+    talk.on_grounding(
+        grounding(first.command_id, scored(("17", 0.5), ("18", 0.5)), stamp_ns=1), 0.0, describe
+    )
+    late = talk.receive("1", "c1", now=11.0)
+    assert "no question to answer" in late.message.message and "expired" in late.message.message
+
+
+def test_an_answer_naming_none_of_the_choices_keeps_the_question_open():
+    talk = Conversation(ConversationSettings(clarify_ratio=0.8))
+    first = talk.receive("Navigate to the car near the grass", "c1", now=0.0)
+    talk.on_grounding(grounding(first.command_id, CLOSE, stamp_ns=1), 0.0, describe)
+    wrong = talk.receive("7", "c1", now=1.0)
+    assert isinstance(wrong, Reply) and "none of the choices: answer 1 to 3" in wrong.message.message
+    assert isinstance(talk.receive("2", "c1", now=2.0), Dispatch)
+
+
+def test_a_mistyped_command_is_still_a_syntax_error():
+    reply = Conversation(ConversationSettings()).receive(
+        "navigate to the car behnid the grass", "c1", now=0.0
+    )
+    assert "no question" not in reply.message.message and "behnid" in reply.message.message
+
+
 def test_expired_clarifications_are_dropped_by_the_clock():
     talk = Conversation(ConversationSettings(clarify_ttl_s=10))
     for client, now in (("a", 0.0), ("b", 5.0)):
@@ -610,6 +645,22 @@ def test_two_warnings_read_as_two_sentences():
         " No object is labelled Truck; the answer has low confidence."
         " No object is labelled Hydrant; the answer has low confidence."
     )
+
+
+def test_only_plausible_objects_are_offered():
+    """A clarify lists no object far less likely than the first, an ok reply none far below the answer."""
+    spread = scored(("17", 0.46), ("18", 0.44), ("14", 0.01))
+    talk = Conversation(ConversationSettings(clarify_ratio=0.8))
+    first = talk.receive("Navigate to the car near the grass", "c1", now=0.0)
+    clarify = wire(talk.on_grounding(grounding(first.command_id, spread, stamp_ns=1), 0.0, describe))
+    offered = clarify[first.command_id]["candidates"]
+    assert [c["id"] for c in offered] == ["17", "18"]
+    assert "p = 0.01" not in clarify[first.command_id]["message"]
+    talk = Conversation()
+    command_id = started(talk)
+    sure = scored(("15", 0.95), ("16", 0.045), ("14", 0.005))
+    replies = deliver(talk, command_id, ["grounding", "plan"], distribution=sure)
+    assert [c["id"] for c in replies[0][1]["candidates"]] == []
 
 
 # --- failure said at once, fair shares, a pose no path starts from -----------------------------------

@@ -68,10 +68,13 @@ def test_a_pose_inside_a_building_is_answered_as_such(system, session):
     inside = msgspec.structs.replace(HOME, x=3.8, y=4.6, stamp_ns=codec.now_ns())
     session.put(keys.pose_set, codec.encode(inside))
     try:
+        # The gateway says so at once, once the new pose has reached it (planning, if it has the pose
+        # first, says the same in its own words: never a clarify).
+        said = "the robot's pose (3.8, 4.6) is inside building 5: no path can start there"
         reply = wait_until(
-            lambda: (r := client.send(COMMAND)).status == "error" and r, timeout=20, what="the refusal"
+            lambda: (r := client.send(COMMAND)).message.startswith(said) and r, timeout=20, what="the refusal"
         )
-        assert "the robot's pose (3.8, 4.6) is inside building 5" in reply.message
+        assert reply.status == "error" and reply.goal is None  # answered before anything was sent
     finally:
         session.put(keys.pose_set, codec.encode(HOME))
     wait_until(lambda: client.send(COMMAND).status == "ok", timeout=20, what="the robot back home")

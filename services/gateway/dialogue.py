@@ -356,6 +356,8 @@ class Conversation:
         self.alive: set[str] = set()
         self.pending: dict[str, Pending] = {}
         self.searches: dict[str, Pending] = {}
+        self._orphaned: set[str] = set()
+        """Searches in flight when the executive's token went: answered if a token comes back."""
         """Searches in flight, sent to the executive (kept apart: their deadline is far longer than a
         command's, and no grounding or plan comes about them)."""
         self.clarifications: OrderedDict[str, Clarification] = OrderedDict()
@@ -365,22 +367,29 @@ class Conversation:
 
     # -- liveliness --
     def liveliness(self, service: str, alive: bool) -> Replies:
-        """A service's liveliness token appeared (``alive``) or went; an executive that went (it stopped or
-        was killed) answers every command it was driving: ``error``, saying so, not a silent wait."""
+        """A service's liveliness token appeared (``alive``) or went. The commands an executive was driving
+        when its token went are answered (``error``, saying so) when a token comes back: a restarted
+        executive does not know them, so no answer would come before their deadline. While it is gone a
+        late answer from it is still taken (its token may have gone with a link, not with the process)."""
         (self.alive.add if alive else self.alive.discard)(service)
-        if alive or service != EXECUTIVE_SERVICE or not self.searches:
+        if service != EXECUTIVE_SERVICE:
+            return {}
+        if not alive:
+            self._orphaned |= set(self.searches)
             return {}
         reason = (
-            "the executive stopped while it drove this command (the robot finishes at most its current leg); "
-            "send the command again once it is back"
+            "the executive stopped while it drove this command and has started again without it (the robot "
+            "finished at most its current leg); send the command again"
         )
         replies = {
-            search.command_id: self.refusal(search.command_id, reason, search.text, search.command)
-            for search in self.searches.values()
+            command_id: self.refusal(command_id, reason, search.text, search.command)
+            for command_id, search in self.searches.items()
+            if command_id in self._orphaned
         }
         for command_id in replies:
+            del self.searches[command_id]
             self._remember(command_id, "error")
-        self.searches.clear()
+        self._orphaned.clear()
         return replies
 
     def not_alive(self) -> list[str]:

@@ -457,10 +457,10 @@ def test_in_the_loop_navigate_goes_to_the_executive_and_a_lost_executive_answers
     done = msgspec.structs.replace(search_result(going.command_id), ended="reached")
     reply = wire(talk.on_search_result(done, 5.0))[going.command_id]
     assert reply["status"] == "ok" and reply["action"] == "navigate"
-    # Killed while it drives: every command it had is answered, not left to its deadline.
+    # Killed while it drives and started again: the command it had is answered, not left to its deadline.
     again = talk.receive("observe the car", "c2", now=6.0)
-    assert talk.liveliness("planning", False) == {}
-    answers = wire(talk.liveliness("executive", False))
+    assert talk.liveliness("planning", False) == {} and talk.liveliness("executive", False) == {}
+    answers = wire(talk.liveliness("executive", True))
     assert list(answers) == [again.command_id] and answers[again.command_id]["status"] == "error"
     assert "the executive stopped while it drove this command" in answers[again.command_id]["message"]
     assert talk.searches == {} and talk.expire(1000.0) == {}

@@ -8,6 +8,7 @@ import numpy as np
 from bench.harness import measure, table, write_section
 from common import codec, messages
 from common.tbs import parse
+from common.world import world_from_message, world_from_scene, world_to_message
 
 COMMAND_TEXT = "navigate covertly around the building near the car to the fire hydrant behind the tree"
 
@@ -50,12 +51,29 @@ def run() -> str:
     )
     command_payload = codec.encode(command)
     command_document = msgpack.unpackb(command_payload)
+    from bench.bench_grounding import tiled_scene  # the same 1,000-object world as the e2e benchmark
+
+    large = world_to_message(world_from_scene(tiled_scene(1000)), source="bench", stamp_ns=1)
+    large_payload = codec.encode(large)
     rows = [
         measure("WorldModel: encode, validated (ours)", lambda: codec.encode(world)),
         measure("WorldModel: encode, unvalidated (ours)", lambda: codec.encode(world, validate=False)),
         measure("WorldModel: msgpack.packb (peer)", lambda: msgpack.packb(document)),
         measure("WorldModel: decode, validated (ours)", lambda: codec.decode(payload, messages.WorldModel)),
         measure("WorldModel: msgpack.unpackb (peer)", lambda: msgpack.unpackb(payload)),
+        measure(
+            "1,000-object world: decode, validated (ours)",
+            lambda: codec.decode(large_payload, messages.WorldModel),
+            repeat=10,
+        ),
+        measure(
+            "1,000-object world: decode and geometry check, one consumer (ours)",
+            lambda: world_from_message(codec.decode(large_payload, messages.WorldModel)),
+            repeat=10,
+        ),
+        measure(
+            "1,000-object world: msgpack.unpackb (peer)", lambda: msgpack.unpackb(large_payload), repeat=10
+        ),
         measure("Command: encode, validated (ours)", lambda: codec.encode(command), repeat=300),
         measure("Command: msgpack.packb (peer)", lambda: msgpack.packb(command_document), repeat=300),
         measure(
@@ -69,6 +87,10 @@ def run() -> str:
         "WorldModel: encode, validated (ours)": "WorldModel: msgpack.packb (peer)",
         "WorldModel: encode, unvalidated (ours)": "WorldModel: msgpack.packb (peer)",
         "WorldModel: decode, validated (ours)": "WorldModel: msgpack.unpackb (peer)",
+        "1,000-object world: decode, validated (ours)": "1,000-object world: msgpack.unpackb (peer)",
+        "1,000-object world: decode and geometry check, one consumer (ours)": (
+            "1,000-object world: msgpack.unpackb (peer)"
+        ),
         "Command: encode, validated (ours)": "Command: msgpack.packb (peer)",
         "Command: decode, validated (ours)": "Command: msgpack.unpackb (peer)",
     }
@@ -80,8 +102,12 @@ def run() -> str:
         "Command's TBS tree goes through the decoding hook into the AST. A validated encode is msgspec's "
         "encode and that same decode of its bytes. The peers are msgpack's packb and unpackb of the same "
         "map, unvalidated, into plain dicts. Before the records (dicts checked by fastjsonschema and a "
-        "walk), the validated decode of this world took 1.79 ms and its validated encode 1.70 ms.\n\n"
-        + table(rows, peers)
+        "walk), the validated decode of this world took 1.79 ms and its validated encode 1.70 ms. "
+        f"The 1,000-object world ({len(large_payload):,} bytes; the default scene tiled, as in the e2e "
+        "benchmark) is what each consumer of perception's world (grounding, planning, the gateway, the "
+        "views) does when a new world arrives: decode it, then check what the schema cannot (unique ids, "
+        "polygons that do not cross themselves, objects within the bounds) into a World; planning's map "
+        "preparation is its own row in the planning section.\n\n" + table(rows, peers)
     )
     write_section("codec", "Codec (bench/bench_codec.py)", body)
     return body

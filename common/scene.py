@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import math
@@ -35,6 +36,7 @@ __all__ = [
     "Scene",
     "SceneError",
     "SceneObject",
+    "check_objects",
     "default_scene",
     "default_scene_path",
     "load_scene",
@@ -362,22 +364,40 @@ def _parse_object(data: Any, path: str, seen: dict[str, str], warnings: list[str
 
 
 def _check_geometry(
-    objects: Sequence[SceneObject], bounds: tuple[float, float, float, float] | None, path: str
+    objects: Sequence[SceneObject],
+    bounds: tuple[float, float, float, float] | None,
+    path: str,
+    packed: tuple[NDArray[np.intp], NDArray[np.float64]] | None = None,
 ) -> None:
-    """The checks that need the shapes, for all objects at once (GEOS, vectorised): area, validity, place."""
+    """The checks that need the shapes, for all objects at once (GEOS, vectorised): area, validity, place.
+
+    ``packed`` is the objects' vertex counts and their ``(n, 2)`` vertices, when already at hand."""
     if not objects:
         return
-    counts = np.fromiter((len(o.polygon) for o in objects), dtype=np.intp, count=len(objects))
-    coords = np.fromiter(
-        (v for o in objects for vertex in o.polygon for v in vertex), dtype=np.float64, count=2 * counts.sum()
-    ).reshape(-1, 2)
+    counts, coords = packed if packed is not None else _packed(objects)
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    # GEOS is asked only about what plain arithmetic cannot settle: most footprints (boxes, hulls) are
+    # strictly convex, so simple, with the area of their outline; most lie wholly inside the bounds.
+    convex, area = _convex_outlines(counts, coords, starts)
     rings = shapely.linearrings(coords, indices=np.repeat(np.arange(len(objects)), counts))
     shapes = shapely.polygons(rings)
-    degenerate = shapely.area(shapely.convex_hull(shapes)) <= 1e-9
-    invalid = ~shapely.is_valid(shapes)
+    degenerate = area <= 1e-9
+    invalid = np.zeros(len(objects), dtype=bool)
+    others = np.flatnonzero(~convex)
+    if len(others):
+        degenerate[others] = shapely.area(shapely.convex_hull(shapes[others])) <= 1e-9
+        invalid[others] = ~shapely.is_valid(shapes[others])
     outside = np.zeros(len(objects), dtype=bool)
     if bounds is not None:
-        outside = ~shapely.intersects(shapely.box(*bounds), shapes)
+        xmin, ymin, xmax, ymax = bounds
+        lo = np.minimum.reduceat(coords, starts, axis=0)
+        hi = np.maximum.reduceat(coords, starts, axis=0)
+        within = (lo[:, 0] >= xmin) & (lo[:, 1] >= ymin) & (hi[:, 0] <= xmax) & (hi[:, 1] <= ymax)
+        apart = (hi[:, 0] < xmin) | (hi[:, 1] < ymin) | (lo[:, 0] > xmax) | (lo[:, 1] > ymax)
+        outside = apart.copy()
+        across = np.flatnonzero(~within & ~apart)
+        if len(across):
+            outside[across] = ~shapely.intersects(shapely.box(*bounds), shapes[across])
     faulty = np.flatnonzero(degenerate | invalid | outside)
     if len(faulty) == 0:
         return
@@ -395,6 +415,40 @@ def _check_geometry(
         f"lies wholly outside the world's bounds {list(bounds)} "
         f"(its vertices span x in {_span(lo[0], hi[0])}, y in {_span(lo[1], hi[1])}){suffix}",
     )
+
+
+def _convex_outlines(
+    counts: NDArray[np.intp], coords: NDArray[np.float64], starts: NDArray[np.intp]
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Which outlines are strictly convex (each turn the same way, clearly, and once round: simple), and
+    the area of each (meaningful for those: a convex outline is its own envelope)."""
+    owner = np.repeat(np.arange(len(counts)), counts)
+    first = starts[owner]
+    following = first + (np.arange(len(coords)) - first + 1) % counts[owner]
+    # Relative to each polygon's first vertex: areas of far-off footprints (UTM) keep their digits.
+    local = coords - coords[first]
+    edges = local[following] - local
+    after = edges[following]
+    cross = edges[:, 0] * after[:, 1] - edges[:, 1] * after[:, 0]
+    dot = np.einsum("ij,ij->i", edges, after)
+    clear = 1e-9 * np.hypot(edges[:, 0], edges[:, 1]) * np.hypot(after[:, 0], after[:, 1])
+    left = np.logical_and.reduceat(cross > clear, starts)
+    right = np.logical_and.reduceat(cross < -clear, starts)
+    turning = np.add.reduceat(np.arctan2(cross, dot), starts)
+    shoelace = local[:, 0] * local[following, 1] - local[following, 0] * local[:, 1]
+    area = np.abs(np.add.reduceat(shoelace, starts)) / 2
+    return (left | right) & (np.abs(turning) < 3 * np.pi), area
+
+
+def _packed(objects: Sequence[Any]) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """The polygons' vertex counts and all their vertices as one ``(n, 2)`` array."""
+    counts = np.fromiter((len(o.polygon) for o in objects), dtype=np.intp, count=len(objects))
+    coords = np.fromiter(
+        itertools.chain.from_iterable(itertools.chain.from_iterable(o.polygon for o in objects)),
+        dtype=np.float64,
+        count=2 * int(counts.sum()),
+    ).reshape(-1, 2)
+    return counts, coords
 
 
 def _invalid_reason(shape: shapely.Polygon) -> str:
@@ -464,6 +518,86 @@ def parse_objects(
         else:
             _check_implied_extent(parsed, robot, path)
     return ParsedObjects(tuple(parsed), checked_bounds, tuple(warnings))
+
+
+def check_objects(objects: Sequence[Any], bounds: Sequence[float], *, path: str = "objects") -> ParsedObjects:
+    """:func:`parse_objects` for objects whose types a schema has already checked (a decoded WorldModel).
+
+    Each of ``objects`` has ``id`` (a string), ``polygon`` (3 to
+    :data:`MAX_VERTICES` ``[x, y]`` finite numbers) and ``labels`` (names to
+    numbers in 0..1), and ``bounds`` is four finite numbers: what
+    :class:`common.messages.WorldModel` guarantees. Only the rest is checked,
+    with the same words as :func:`parse_objects`: the limits, blank and
+    duplicate ids, label names, the bounds, the shapes. The coordinates are
+    checked at once, not one number at a time, so that a world is loaded in a
+    fraction of what the scene file's walk takes.
+    """
+    checked_bounds = _parse_bounds(list(bounds))
+    if len(objects) > MAX_OBJECTS:
+        raise SceneError(path, f"{len(objects)} objects, more than the {MAX_OBJECTS} a world may have")
+    counts, coords = packed = _packed(objects)
+    totals = np.cumsum(counts)
+    too_many = int(np.searchsorted(totals, MAX_WORLD_VERTICES, side="right"))
+    # The first object whose vertices the scene file's walk would refuse (a record built in-process
+    # need not have been decoded: its counts and numbers are checked too).
+    beyond = np.flatnonzero((~np.isfinite(coords) | (np.abs(coords) > MAX_COORDINATE_M)).any(axis=1))
+    miscounted = np.flatnonzero((counts < 3) | (counts > MAX_VERTICES))
+    faulty = min(
+        int(np.searchsorted(totals, beyond[0], side="right")) if len(beyond) else len(objects),
+        int(miscounted[0]) if len(miscounted) else len(objects),
+    )
+    seen: dict[str, str] = {}
+    warnings: list[str] = []
+    parsed = []
+    for i, item in enumerate(objects):
+        raw_id = item.id
+        if i in (too_many, faulty) or raw_id in seen or not raw_id.strip():
+            _refuse_record(item, f"{path}[{i}]", seen, int(totals[i]))
+        seen[raw_id] = f"{path}[{i}]"
+        labels = _record_labels(item.labels)
+        if labels is None:  # not canonical, or far from summing to 1: the scene file's words
+            labels = _parse_labels(item.labels, f"{path}[{i}].labels", _object_suffix(raw_id), warnings)
+        parsed.append(SceneObject(id=raw_id, polygon=tuple(map(tuple, item.polygon)), labels=labels))
+    _check_geometry(parsed, checked_bounds, path, packed)
+    return ParsedObjects(tuple(parsed), checked_bounds, tuple(warnings))
+
+
+def _refuse_record(item: Any, where: str, seen: dict[str, str], vertices: int) -> None:
+    """Raise the error of the first fault of a schema-checked object that :func:`check_objects` found."""
+    if vertices > MAX_WORLD_VERTICES:
+        raise SceneError(
+            f"{where}.polygon",
+            f"the polygons up to here have {vertices} vertices, more than the {MAX_WORLD_VERTICES} "
+            "a world may have",
+        )
+    raw_id = item.id
+    if not raw_id.strip():
+        raise SceneError(f"{where}.id", f"expected a non-empty string, got {_describe(raw_id)}")
+    if raw_id in seen:
+        raise SceneError(f"{where}.id", f"duplicate id {raw_id!r}, first used by {seen[raw_id]}")
+    _parse_vertices(item.polygon, f"{where}.polygon", _object_suffix(raw_id))  # names the coordinate
+    raise AssertionError(f"{where}: no fault found")  # pragma: no cover - check_objects found one
+
+
+@lru_cache(maxsize=4096)
+def _all_canonical(names: tuple[str, ...]) -> bool:
+    try:
+        return all(_canonical(name) == name for name in names)
+    except ValueError:
+        return False
+
+
+def _record_labels(labels: Mapping[str, float]) -> dict[str, float] | None:
+    """Schema-checked labels as they are (normalised) when their names are canonical and they sum to
+    about 1, else ``None``: then :func:`_parse_labels` says what is wrong or warns."""
+    if not labels:
+        return {}
+    if not _all_canonical(tuple(labels)):
+        return None
+    total = sum(labels.values())
+    if not abs(total - 1.0) <= LABEL_SUM_TOLERANCE or min(labels.values()) < 0:  # NaN fails the first
+        return None
+    return dict(labels) if total == 1.0 else {name: p / total for name, p in labels.items()}
 
 
 def _check_implied_extent(objects: Sequence[SceneObject], robot: Pose, path: str) -> None:

@@ -5,11 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import msgspec
-
 from common import messages
 from common.codec import now_ns
-from common.scene import Pose, Scene, SceneError, SceneObject, parse_objects
+from common.scene import Pose, Scene, SceneError, SceneObject, check_objects
 
 __all__ = [
     "LatestWorld",
@@ -88,15 +86,16 @@ def world_to_message(world: World, *, source: str, stamp_ns: int | None = None) 
 def world_from_message(message: messages.WorldModel) -> World:
     """The world of a (decoded, so validated) WorldModel message.
 
-    The scene file's rules apply, through the same loader
-    (:func:`common.scene.parse_objects`): unique ids, at least 3 vertices,
-    non-zero area, no self-intersection, every object at least partly within
-    the bounds, the limits on objects, vertices and coordinates; labels
-    normalised (with a warning when far from summing to 1). A fault raises
-    :class:`WorldError` naming the field and the object.
+    The scene file's rules apply, with its words: unique ids, non-zero area,
+    no self-intersection, every object at least partly within the bounds,
+    the limits on objects, vertices and coordinates; labels normalised (with
+    a warning when far from summing to 1). What the decoding checked (types,
+    finite numbers, at least 3 vertices) is not checked again
+    (:func:`common.scene.check_objects`). A fault raises :class:`WorldError`
+    naming the field and the object.
     """
     try:
-        parsed = parse_objects(msgspec.to_builtins(message.objects), list(message.bounds))
+        parsed = check_objects(message.objects, message.bounds)
     except SceneError as error:
         raise WorldError(error.path, error.reason) from None
     assert parsed.bounds is not None

@@ -322,3 +322,38 @@ def test_any_world_model_fields_give_a_message_error_a_world_error_or_a_world(ob
         assert error.reason == "invalid" and error.detail
     except WorldError as error:
         assert error.reason and len(str(error)) < 400
+
+
+def _ring(count: int, step: int, radius: float, centre: float) -> list[list[float]]:
+    """``count`` points round a circle, every ``step``-th: convex for step 1, a star (crossing) above."""
+    angles = [2 * math.pi * step * k / count for k in range(count)]
+    return [[centre + radius * math.cos(a), centre + radius * math.sin(a)] for a in angles]
+
+
+outlines = (
+    st.builds(_ring, st.integers(3, 12), st.just(1), st.floats(1e-6, 8), st.floats(-20, 40))
+    | st.builds(_ring, st.sampled_from([5, 7]), st.integers(2, 3), st.floats(0.5, 8), st.floats(-5, 25))
+    | st.lists(st.lists(st.floats(-20, 40), min_size=2, max_size=2), min_size=3, max_size=7)
+    | st.sampled_from(
+        [BOWTIE, [[0, 0], [1, 1], [2, 2]], [[1, 1], [1, 1], [2, 1], [2, 2]], square(24.9, 24.9)]
+    )
+)
+
+
+@settings(max_examples=500, deadline=None)
+@given(polygon=outlines, offset=st.sampled_from([0.0, 1000.0]), clockwise=st.booleans())
+def test_the_shape_checks_settle_convex_outlines_as_geos_does(polygon, offset, clockwise):
+    """The loader asks GEOS only about outlines that are not clearly convex, and only about objects not
+    wholly inside or wholly outside the bounds: its verdict is GEOS's on every outline."""
+    shifted = [[x + offset, y + offset] for x, y in (polygon[::-1] if clockwise else polygon)]
+    bounds = [offset - 5, offset - 5, offset + 25, offset + 25]
+    shape = shapely.Polygon(shifted)
+    geos = shape.is_valid and shape.convex_hull.area > 1e-9 and shapely.box(*bounds).intersects(shape)
+    items = [{"id": "a", "polygon": shifted}]
+    try:
+        world_from_message(world_message(items, bounds))
+    except WorldError:
+        accepted = False
+    else:
+        accepted = True
+    assert accepted == geos

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import time
 from collections.abc import Collection
@@ -14,6 +15,8 @@ from common import messages
 from common.messages import Message
 
 __all__ = [
+    "CHECK_SENT",
+    "CHECK_SENT_VARIABLE",
     "ENVELOPE_FIELDS",
     "MAX_PAYLOAD_BYTES",
     "REASONS",
@@ -44,6 +47,19 @@ REASONS = (
 """The reasons a payload is refused, as :attr:`MessageError.reason` names them."""
 
 M = TypeVar("M", bound=Message)
+
+CHECK_SENT_VARIABLE = "TBSNAV_CHECK_SENT"
+"""The environment variable that, set to ``1``, makes every sender decode what it sends (the tests set it)."""
+
+CHECK_SENT = os.environ.get(CHECK_SENT_VARIABLE) == "1"
+"""Whether :func:`encode` decodes each payload again by default.
+
+Off in production: every receiver decodes and validates what it takes (one
+pass, in C), so a sender decoding its own payload again only doubles the
+work on the hot path. The tests turn it on (for their processes and the
+services they start), so that a service's message that no receiver would
+accept fails there, at its sender.
+"""
 
 
 class MessageError(ValueError):
@@ -81,13 +97,15 @@ def _decoder(record: type[Message]) -> msgspec.msgpack.Decoder[Any]:
     return msgspec.msgpack.Decoder(record, dec_hook=messages.dec_hook)
 
 
-def encode(record: Message, *, validate: bool = True) -> bytes:
+def encode(record: Message, *, validate: bool | None = None) -> bytes:
     """The msgpack payload of a message record.
 
-    With ``validate`` (the default) the payload is decoded again against its
-    record, so that no service sends what no receiver would accept; a fault
-    raises :class:`MessageError` with reason ``invalid`` (a programming error).
+    With ``validate`` (by default :data:`CHECK_SENT`) the payload is decoded
+    again against its record, so that nothing is sent that no receiver would
+    accept; a fault raises :class:`MessageError` with reason ``invalid``.
     """
+    if validate is None:
+        validate = CHECK_SENT
     schema = messages.schema_of(record)
     try:
         payload = _ENCODER.encode(messages.wire_form(record))

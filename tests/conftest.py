@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
+# Every sender decodes what it sends, in this process and in the services the tests start (production
+# leaves it to the receivers): a message no receiver would accept fails at its sender.
+os.environ["TBSNAV_CHECK_SENT"] = "1"
+
 import uuid
 from collections.abc import Callable, Iterator
 
@@ -9,7 +15,10 @@ import pytest
 import zenoh
 from support import client_config, free_port, router_config
 
+from common import codec
 from common.keys import Keys
+
+codec.CHECK_SENT = True  # in case a plugin imported the codec before this file set the variable
 
 
 @pytest.fixture(scope="session")

@@ -52,7 +52,8 @@ class ReplyError(Exception):
 
 
 class Publisher:
-    """Publishes one record type on one key, each message validated before it leaves."""
+    """Publishes one record type on one key (each message decoded again before it leaves only when
+    :data:`common.codec.CHECK_SENT`: the receivers validate it)."""
 
     def __init__(self, session: zenoh.Session, key: str, schema: str, source: str) -> None:
         self.key = key
@@ -65,7 +66,8 @@ class Publisher:
         """Encode and publish a message of this publisher's record type; returns its ``stamp_ns``.
 
         Raises :class:`~common.codec.MessageError` for a message of another
-        type or one that does not validate (both programming errors).
+        type, or (with :data:`common.codec.CHECK_SENT`) one that does not
+        validate: both programming errors.
         """
         _check_record(message, self.record, self.key)
         self._publisher.put(codec.encode(message))
@@ -77,7 +79,7 @@ class Publisher:
         return self._publisher.matching_status.matching
 
     def put_encoded(self, payload: bytes) -> None:
-        """Publish a payload already encoded (and validated) by :func:`common.codec.encode`."""
+        """Publish a payload already encoded by :func:`common.codec.encode`."""
         self._publisher.put(payload)
 
     def undeclare(self) -> None:
@@ -113,7 +115,9 @@ class Asker:
             if request is None:
                 raise MessageError("invalid", f"{self.key} takes a {self.request} request")
             _check_record(request, self.request_record, self.key)
-            payload = codec.encode(request)
+            # Checked before it leaves, in production too: a request carries a person's text (its
+            # length limit), and the asker, not the answerer, is the one to tell them.
+            payload = codec.encode(request, validate=True)
         started = time.monotonic()
         replies = self._session.get(self.key, payload=payload, timeout=timeout)
         replied = False

@@ -80,13 +80,21 @@ class Node:
         return Asker(self.session, key, endpoint.request, endpoint.reply, self.name)
 
     def send_command(
-        self, text: str, client: str, timeout: float, *, search_timeout: float | None = None
+        self,
+        text: str,
+        client: str,
+        timeout: float,
+        *,
+        search_timeout: float | None = None,
+        search: bool | None = None,
     ) -> messages.CommandReply:
         """Send TBS text to the gateway as ``client`` (whose dialogue it continues) and return its reply.
 
-        A search (:func:`common.tbs.is_search`) waits ``search_timeout``
-        seconds when one is given (its answer comes when the search ends),
-        anything else ``timeout``. The node must declare asking ``gateway_command``. A reply that did not
+        A search waits ``search_timeout`` seconds when one is given (its
+        answer comes when the search ends), anything else ``timeout``.
+        ``search`` says whether the text is one, when the caller has already
+        read it; otherwise it is read here (:func:`common.tbs.is_search`).
+        The node must declare asking ``gateway_command``. A reply that did not
         come from the gateway is an ``error`` reply made here, whose
         ``source`` is this node's name: a request that could not be sent (a
         text over the request's length limit), a gateway that is not
@@ -96,7 +104,7 @@ class Node:
         """
         if self._gateway is None:
             self._gateway = self.asker("gateway_command")
-        if search_timeout is not None and is_search(text):
+        if search_timeout is not None and (is_search(text) if search is None else search):
             timeout = search_timeout
         request = messages.CommandRequest(stamp_ns=codec.now_ns(), source=self.name, text=text, client=client)
         try:

@@ -88,14 +88,17 @@ class ChatClient(Node):
         """Stop the robot: the running search is cancelled and answers what it covered."""
         self.stop_robot(self.client_id)
 
-    def send(self, text: str) -> messages.CommandReply:
+    def send(self, text: str, *, search: bool | None = None) -> messages.CommandReply:
         """Send one line to the gateway and return its reply, or the ``error`` reply made here when the
         gateway did not give one (:meth:`common.bus.Node.send_command`; see :meth:`answered`).
 
         A search waits up to ``search_timeout`` (its answer comes when it
-        ends), anything else ``timeout``.
+        ends), anything else ``timeout``; ``search`` says which, when the
+        caller has read the text already.
         """
-        return self.send_command(text, self.client_id, self.timeout, search_timeout=self.search_timeout)
+        return self.send_command(
+            text, self.client_id, self.timeout, search_timeout=self.search_timeout, search=search
+        )
 
     def answered(self, reply: messages.CommandReply) -> bool:
         """Whether a reply of :meth:`send` came from the gateway (rather than made here for a failure)."""
@@ -184,10 +187,10 @@ class ChatSession:
             self._scene(line[len("/scene") :].strip())
         elif line.startswith("/"):
             self.output(f"unknown command {line.split()[0]}; /help lists them")
-        elif is_search(line):
+        elif is_search(line):  # the one reading of the line here; the gateway parses it as it enters
             self._search(line)
         else:
-            self.output(format_reply(self.client.send(line)))
+            self.output(format_reply(self.client.send(line, search=False)))
         return True
 
     def _search(self, line: str) -> None:
@@ -197,7 +200,9 @@ class ChatSession:
             self._printer = threading.Thread(target=self._print_progress, name="chat-progress", daemon=True)
             self._printer.start()
         thread = threading.Thread(
-            target=lambda: self.output(format_reply(self.client.send(line))), name="chat-search", daemon=True
+            target=lambda: self.output(format_reply(self.client.send(line, search=True))),
+            name="chat-search",
+            daemon=True,
         )
         self.searches.append(thread)
         self.output("searching; progress follows (/stop or a new command cancels)")

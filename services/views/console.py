@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import hmac
 import ipaddress
 import json
@@ -60,8 +61,9 @@ long as it runs: one at a time runs, a new command cancels it)."""
 class Bus(Protocol):
     """What the console asks of the system (the link of :mod:`services.views.link`)."""
 
-    def send(self, text: str, client: str) -> messages.CommandReply:
-        """Send a command as ``client``; the gateway's reply (or one saying it did not answer)."""
+    def send(self, text: str, client: str, *, search: bool | None = None) -> messages.CommandReply:
+        """Send a command as ``client`` (``search``: whether it is one, as read already); the gateway's
+        reply (or one saying it did not answer)."""
         ...
 
     def cost_map(self, request: messages.CostMapRequest) -> messages.CostMap:
@@ -360,9 +362,11 @@ class Console:
     async def _command(self, page: _Page, command_id: Any, text: str) -> None:
         loop = asyncio.get_running_loop()
         assert self.bus is not None, "the console has no bus"
-        if is_search(text):  # its answer comes when it ends: the page shows its progress meanwhile
+        search = is_search(text)
+        if search:  # its answer comes when it ends: the page shows its progress meanwhile
             self._queue(page, _json({"type": "searching", "id": command_id}))
-        reply = await loop.run_in_executor(self._workers, self.bus.send, text, page.client)
+        send = functools.partial(self.bus.send, text, page.client, search=search)
+        reply = await loop.run_in_executor(self._workers, send)
         if page in self.pages:
             self._queue(page, _json({"type": "reply", "id": command_id, "reply": codec.to_builtins(reply)}))
 

@@ -66,11 +66,13 @@ class ViewLink(Node):
             except QueryFailed as error:
                 self.log.info("no %s yet (%s); waiting for one", kind, error.reason)
 
-    def send(self, text: str, client: str) -> messages.CommandReply:
+    def send(self, text: str, client: str, *, search: bool | None = None) -> messages.CommandReply:
         """Send one line to the gateway as ``client``; a gateway that did not answer is an ``error``
-        reply made here, from this view (its ``source`` is the view's name), saying so. A search waits
-        ``search_timeout``."""
-        return self.send_command(text, client, self.timeout, search_timeout=self.search_timeout)
+        reply made here, from this view (its ``source`` is the view's name), saying so. A search
+        (``search``, when the caller has read the text already) waits ``search_timeout``."""
+        return self.send_command(
+            text, client, self.timeout, search_timeout=self.search_timeout, search=search
+        )
 
     def stop(self, client: str) -> None:
         """Publish a Stop as ``client`` (the chat's /stop): the running search is cancelled."""

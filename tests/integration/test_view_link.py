@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import threading
+from collections.abc import Iterator
 
 import pytest
 from recording_support import system_messages
 from support import Inbox
 
 from common import codec, messages
+from common.bus import node as node_module
 from common.system import load_system
 from services.views.link import ViewLink
 
@@ -98,9 +101,9 @@ def test_the_consoles_stop_is_a_stop_of_the_pages_client(session_factory, keys):
         link.close()
 
 
-def test_a_search_waits_for_its_answer_longer_than_any_other_command(session_factory, keys):
-    """A gateway that answers after 1.5 s: too late for a command (0.5 s), in time for a search."""
-    gateway = session_factory()
+@contextlib.contextmanager
+def late_gateway(session, keys, delay_s: float = 1.5) -> Iterator[None]:
+    """A gateway that answers every command ``ok`` after ``delay_s``."""
     timers: list[threading.Timer] = []
 
     def answer_late(query) -> None:
@@ -118,22 +121,51 @@ def test_a_search_waits_for_its_answer_longer_than_any_other_command(session_fac
             with query:  # leaving it ends the query (a query held open would end only at its timeout)
                 query.reply(keys.gateway_command, codec.encode(reply))
 
-        timer = threading.Timer(1.5, answer)
+        timer = threading.Timer(delay_s, answer)
         timers.append(timer)
         timer.start()
 
-    queryable = gateway.declare_queryable(keys.gateway_command, answer_late)
-    link = ViewLink(
-        session_factory(), keys, "console", lambda kind, record: None, timeout=0.5, search_timeout=30
-    )
+    queryable = session.declare_queryable(keys.gateway_command, answer_late)
     try:
-        # The search first: no late answer of the other query is still under way while it waits.
-        search = link.send("search for the person behind the building", "console-test")
-        assert (search.status, search.message, search.source) == ("ok", "answered", "gateway"), search
-        navigate = link.send("navigate to the car", "console-test")
-        assert navigate.status == "error" and "did not answer within 0.5 s" in navigate.message, navigate
+        yield
     finally:
-        link.close()
         for timer in timers:
             timer.join()
         queryable.undeclare()
+
+
+def test_a_search_waits_for_its_answer_longer_than_any_other_command(session_factory, keys):
+    """A gateway that answers after 1.5 s: too late for a command (0.5 s), in time for a search."""
+    link = ViewLink(
+        session_factory(), keys, "console", lambda kind, record: None, timeout=0.5, search_timeout=30
+    )
+    with late_gateway(session_factory(), keys):
+        try:
+            # The search first: no late answer of the other query is still under way while it waits.
+            search = link.send("search for the person behind the building", "console-test")
+            assert (search.status, search.message, search.source) == ("ok", "answered", "gateway"), search
+            navigate = link.send("navigate to the car", "console-test")
+            assert navigate.status == "error" and "did not answer within 0.5 s" in navigate.message, navigate
+        finally:
+            link.close()
+
+
+def test_a_text_its_sender_has_read_is_not_parsed_again_on_the_way_out(session_factory, keys, monkeypatch):
+    """The console and the chat read a line once (is it a search?) and say so: the link takes their word."""
+
+    def no_second_reading(text: str) -> bool:
+        raise AssertionError(f"{text!r} parsed again")
+
+    monkeypatch.setattr(node_module, "is_search", no_second_reading)
+    link = ViewLink(
+        session_factory(), keys, "console", lambda kind, record: None, timeout=0.5, search_timeout=30
+    )
+    with late_gateway(session_factory(), keys):
+        try:
+            search = link.send("search for the person behind the building", "console-test", search=True)
+            assert search.status == "ok", search
+            # Told it is no search, the link waits as for any command (the text is not looked at).
+            told = link.send("search for the person behind the building", "console-test", search=False)
+            assert told.status == "error" and "did not answer within 0.5 s" in told.message, told
+        finally:
+            link.close()

@@ -15,6 +15,7 @@ import abc
 import inspect
 import numbers
 import sys
+import time
 from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 
 import msgspec
@@ -54,6 +55,7 @@ __all__ = [
     "View",
     "WorldModel",
     "WorldObject",
+    "command_reply",
     "dec_hook",
     "enc_hook",
     "json_schema",
@@ -533,6 +535,31 @@ class CommandReply(_Stamped, tag=schemas.COMMAND_REPLY, kw_only=True):
             "stamps), total (the gateway's time from request to reply)."
         ),
     ] = {}
+
+
+def command_reply(
+    source: str,
+    status: Literal["ok", "clarify", "error", "timeout"],
+    message: str,
+    *,
+    command_id: str = "",
+    text: str = "",
+    command: ast.Command | None = None,
+    **fields: Any,
+) -> CommandReply:
+    """The one builder of a :class:`CommandReply`: stamped now, from ``source``, with the ``command``'s
+    action and mode (none for a request that never became a command); ``fields`` are the rest."""
+    return CommandReply(
+        stamp_ns=time.time_ns(),
+        source=source,
+        status=status,
+        message=message,
+        command_id=command_id,
+        text=text,
+        action=None if command is None else command.action,
+        mode=None if command is None else command.mode,
+        **fields,
+    )
 
 
 class ServiceError(_Stamped, tag=schemas.SERVICE_ERROR, kw_only=True):

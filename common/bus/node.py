@@ -129,14 +129,7 @@ class Node:
         self._stop_publisher.put(messages.Stop(stamp_ns=codec.now_ns(), source=self.name, client=client))
 
     def _failure(self, message: str, text: str) -> messages.CommandReply:
-        return messages.CommandReply(
-            stamp_ns=codec.now_ns(),
-            source=self.name,
-            status="error",
-            message=message,
-            command_id="",
-            text=text,
-        )
+        return messages.command_reply(self.name, "error", message, text=text)
 
     def listen(
         self,

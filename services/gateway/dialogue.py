@@ -419,15 +419,13 @@ class Conversation:
         total_ms = round((now - pending.received) * 1e3, 3)
         self.log.debug("command %s answered %s (search %s)", pending.command_id, status, message.ended)
         return {
-            pending.command_id: messages.CommandReply(
-                stamp_ns=now_ns(),
-                source=self.source,
-                status=status,
-                message=message.message[:1].upper() + message.message[1:] + ".",
+            pending.command_id: messages.command_reply(
+                self.source,
+                status,
+                message.message[:1].upper() + message.message[1:] + ".",
                 command_id=pending.command_id,
                 text=pending.text,
-                action="search",
-                mode=pending.command.mode,
+                command=pending.command,
                 goal=goal,
                 goal_distribution=[] if goal is None else [goal],
                 path=path,
@@ -607,15 +605,13 @@ class Conversation:
                 f"not alive at the deadline: {_names(executive_gone)}"
             )
             self.log.warning("command %s timed out: %s", search.command_id, message)
-            replies[search.command_id] = messages.CommandReply(
-                stamp_ns=now_ns(),
-                source=self.source,
-                status="timeout",
-                message=message,
+            replies[search.command_id] = messages.command_reply(
+                self.source,
+                "timeout",
+                message,
                 command_id=search.command_id,
                 text=search.text,
-                action="search",
-                mode=search.command.mode,
+                command=search.command,
                 stage=EXECUTIVE_SERVICE,
             )
         while self.clarifications:
@@ -757,15 +753,13 @@ class Conversation:
             "grounding": _ms(stamps.get("grounding"), stamps.get("command")),
             "planning": _ms(stamps.get("plan"), stamps.get("grounding")),
         }
-        return messages.CommandReply(
-            stamp_ns=now_ns(),
-            source=self.source,
-            status=status,
-            message=message,
+        return messages.command_reply(
+            self.source,
+            status,
+            message,
             command_id=pending.command_id,
             text=pending.text,
-            action=pending.command.action,
-            mode=pending.command.mode,
+            command=pending.command,
             goal=None if grounding is None else grounding.goal,
             goal_distribution=[] if grounding is None else grounding.goal_distribution,
             path_landmark=None if grounding is None else grounding.path_landmark,
@@ -792,13 +786,6 @@ class Conversation:
         self, command_id: str, message: str, text: str = "", command: Command | None = None
     ) -> messages.CommandReply:
         """An ``error`` reply for a request that never became a command in flight."""
-        return messages.CommandReply(
-            stamp_ns=now_ns(),
-            source=self.source,
-            status="error",
-            message=message,
-            command_id=command_id,
-            text=text,
-            action=None if command is None else command.action,
-            mode=None if command is None else command.mode,
+        return messages.command_reply(
+            self.source, "error", message, command_id=command_id, text=text, command=command
         )

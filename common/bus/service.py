@@ -370,6 +370,18 @@ class Service(Node):
         self._error_publisher.put_encoded(payload)
         return payload
 
+    def expired(self, deadline_ns: int | None, what: str) -> bool:
+        """Whether the asker of some work has given up on it (its ``deadline_ns`` passed): such work is
+        dropped, counted as ``expired`` and logged as ``what`` dropped."""
+        if deadline_ns is None:
+            return False
+        late_ns = codec.now_ns() - deadline_ns
+        if late_ns <= 0:
+            return False
+        self.stats["expired"] += 1
+        self.log.info("%s dropped: its deadline passed %.0f ms ago", what, late_ns / 1e6)
+        return True
+
     # -- internals --
     def _enqueue(self, work: _Work, received: str, responder: Responder | None = None) -> bool:
         """Queue ``work`` for the worker; returns ``False`` (reported) when the queue is full."""

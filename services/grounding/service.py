@@ -121,21 +121,9 @@ class GroundingService(Service):
         except (QueryFailed, ValueError) as error:
             raise PathCostUnavailable(f"planning: {error}") from None
 
-    def _expired(self, message: messages.Command, stage: str) -> bool:
-        """Whether the command's asker has given up; such work is dropped (and counted), not done."""
-        deadline = message.deadline_ns
-        if deadline is None or now_ns() <= deadline:
-            return False
-        self.stats["expired"] += 1
-        late = (now_ns() - deadline) / 1e6
-        self.log.info(
-            "command %s dropped %s: its deadline passed %.0f ms ago", message.command_id, stage, late
-        )
-        return True
-
     def _on_command(self, message: messages.Command) -> None:
         command_id = message.command_id
-        if self._expired(message, "before grounding"):
+        if self.expired(message.deadline_ns, f"command {command_id} before grounding"):
             return
         if self.latest.world is None:
             self.report("no_world", "no world model yet: is perception running?", command_id=command_id)
@@ -159,7 +147,7 @@ class GroundingService(Service):
             return
         finally:
             self._deadline_ns = None
-        if self._expired(message, "after grounding"):
+        if self.expired(message.deadline_ns, f"command {command_id} after grounding"):
             return
         self._groundings.put(
             result.to_message(command_id, message.text, source=self.name, deadline_ns=message.deadline_ns)

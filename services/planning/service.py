@@ -110,18 +110,10 @@ class PlanningService(Service):
         if self.active is not None and self.active.world_seq != world.seq:
             self._replan(self.active)
 
-    def _expired(self, deadline_ns: int | None, what: str) -> bool:
-        """Whether the asker has given up on this work (its deadline passed); such work is dropped."""
-        if deadline_ns is None or now_ns() <= deadline_ns:
-            return False
-        self.stats["expired"] += 1
-        self.log.info("%s dropped: its deadline passed %.0f ms ago", what, (now_ns() - deadline_ns) / 1e6)
-        return True
-
     def on_grounding(self, message: messages.Grounding) -> None:
         """Plan the grounded command: to its goal, with its mode and path relation to its landmark."""
         command_id = message.command_id
-        if self._expired(message.deadline_ns, f"the grounding of command {command_id}"):
+        if self.expired(message.deadline_ns, f"the grounding of command {command_id}"):
             return
         if self.latest.world is None:
             self.report("no_world", "no world model yet; is perception running?", command_id=command_id)
@@ -183,7 +175,7 @@ class PlanningService(Service):
 
     def on_path_cost(self, request: messages.PathCostRequest, responder: Responder) -> messages.PathCostReply:
         """c_ij for the request's goals and landmarks, from the request's pose."""
-        if self._expired(request.deadline_ns, f"path-cost request {request.request_id}"):
+        if self.expired(request.deadline_ns, f"path-cost request {request.request_id}"):
             raise ReplyError("overloaded", "the request's deadline passed before planning could take it up")
         world = self._world_or_fail()
         query = query_from_message(request)
@@ -224,6 +216,7 @@ def plan_message(
         goal=active.goal,
         path_landmark=active.route.landmark,
         mode=active.route.mode,  # type: ignore[arg-type]
+        path_relation=active.route.path_relation,  # type: ignore[arg-type]
         terms=list(path.terms),
         waypoints=summary["waypoints"],
         length_m=summary["length_m"],

@@ -427,6 +427,8 @@ class PathCostReply(_Stamped, tag=schemas.PATH_COST_REPLY, kw_only=True):
 class Plan(_Stamped, tag=schemas.PLAN, kw_only=True):
     """The planned path of a command (Field D* on the learned cost map).
 
+    ``mode`` and ``path_relation`` (to ``path_landmark``) are the command's
+    route, as its readers need it (a view asks for the cost map of both);
     ``terms`` are the navigation terms whose cost maps were summed;
     ``planner`` names the search; ``replanned`` is true when the plan
     replaces an earlier one of the same command after the world changed.
@@ -449,6 +451,7 @@ class Plan(_Stamped, tag=schemas.PLAN, kw_only=True):
             "changed"
         ),
     ] = False
+    path_relation: ast.Relation | None = None
 
 
 class CostMapRequest(_Stamped, tag=schemas.COST_MAP_REQUEST, kw_only=True):

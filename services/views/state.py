@@ -13,7 +13,6 @@ from common.colours import GOAL_EDGE, HIGHLIGHT_EDGE, PATH_COLOUR, heat, is_terr
 from common.foxglove import SHOWN_PROBABILITY
 from common.geometry import centroid
 from common.labels import label_words
-from common.tbs.ast import RELATIONS
 from common.world import LatestWorld, World, WorldError
 
 __all__ = [
@@ -212,9 +211,8 @@ class _Search:
 
 
 def cost_map_request_of(plan: messages.Plan, *, source: str) -> messages.CostMapRequest:
-    """The request for the cost map a plan was made on: its mode, its path relation (the term of its
-    ``terms`` that is a relation) and its path landmark."""
-    relation = next((term for term in plan.terms if term in RELATIONS), None)
+    """The request for the cost map a plan was made on: its mode, its path relation and its path landmark."""
+    relation = plan.path_relation
     return messages.CostMapRequest(
         stamp_ns=codec.now_ns(),
         source=source,

@@ -102,6 +102,7 @@ def test_plans_a_grounding_and_replans_when_the_world_changes(bus, session_facto
     plan = plans.next(lambda m: m.command_id == grounding.command_id)
     assert plan.goal == "15" and plan.path_landmark == "5" and plan.mode == "covertly"
     assert plan.terms == ["covertly", "left"] and plan.world_seq == 1 and plan.replanned is False
+    assert plan.path_relation == "left"  # the route its readers need, not guessed from the terms
     assert plan.waypoints[0] == pytest.approx([scene.robot.x, scene.robot.y])
     assert plan.length_m > 5 and plan.cost > plan.length_m
 

@@ -139,10 +139,10 @@ def test_the_cost_map_request_of_a_plan_names_its_mode_relation_and_landmark():
     plan = recorded(messages.Plan)
     request = cost_map_request_of(plan, source="console")
     assert request.mode == plan.mode and request.source == "console"
-    left = msgspec.structs.replace(plan, terms=["covertly", "left"], path_landmark="5")
+    left = msgspec.structs.replace(plan, terms=["covertly", "left"], path_landmark="5", path_relation="left")
     request = cost_map_request_of(left, source="console")
     assert (request.path_relation, request.landmark) == ("left", "5")
-    plain = msgspec.structs.replace(plan, terms=["quickly"], path_landmark="5")
+    plain = msgspec.structs.replace(plan, terms=["quickly"], path_landmark="5", path_relation=None)
     request = cost_map_request_of(plain, source="console")
     assert (request.path_relation, request.landmark) == (None, None)  # no relation: no landmark either
 

@@ -16,7 +16,6 @@ __all__ = [
     "depth_map",
     "in_sight",
     "outline_samples",
-    "points_in_sight",
     "visible_fractions",
 ]
 
@@ -132,14 +131,3 @@ def in_sight(origin: ArrayLike, depths: NDArray[np.float64], points: ArrayLike) 
     below = np.floor(position).astype(np.intp) % beams
     reach = np.minimum(depths[below], depths[(below + 1) % beams])
     return np.hypot(offsets[:, 0], offsets[:, 1]) <= reach
-
-
-def points_in_sight(
-    origin: ArrayLike,
-    points: ArrayLike,
-    occluders: Segments,
-    max_range_m: float,
-    beams: int = DEFAULT_SIGHT_BEAMS,
-) -> NDArray[np.bool_]:
-    """Which points are in line of sight from ``origin`` within ``max_range_m`` (a depth map, then a test)."""
-    return in_sight(origin, depth_map(origin, occluders, max_range_m, beams), points)

@@ -152,10 +152,6 @@ def _shape_half_extents(
     return np.maximum(along, floor), np.maximum(across, floor)
 
 
-def _unit(values: NDArray[np.float64], norm: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.divide(values, norm, out=np.zeros_like(values), where=norm > 0)
-
-
 class PairGeometry:
     """The primitives of every pair (reference row r, object j), each an ``(r, n)`` array made on first use.
 

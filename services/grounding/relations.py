@@ -34,7 +34,6 @@ __all__ = [
     "profile_weights_path",
     "relation_distribution",
     "resolve_weights",
-    "save_weights",
     "shipped_weights",
     "shipped_weights_path",
     "weights_from_json",
@@ -195,13 +194,6 @@ def weights_to_json(weights: RelationWeights, extra: Mapping[str, Any] | None = 
     lines.append(",\n".join(body))
     lines.extend(["  }", "}"])
     return "\n".join(lines) + "\n"
-
-
-def save_weights(weights: RelationWeights, path: str | Path, extra: Mapping[str, Any] | None = None) -> None:
-    """Write a weights file (see :func:`weights_to_json`), creating its folder."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(weights_to_json(weights, extra), encoding="utf-8")
 
 
 def _weights_from_document(data: Any, source: str) -> RelationWeights:

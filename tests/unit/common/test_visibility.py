@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.raycast import cast_rays, cast_rays_toward, segments_from_polygons
-from common.visibility import outline_samples, points_in_sight, visible_fractions
+from common.visibility import depth_map, in_sight, outline_samples, visible_fractions
 
 pytestmark = pytest.mark.unit
 
@@ -82,4 +82,5 @@ def test_a_box_shows_half_its_outline_from_a_corner_and_none_behind_a_wall() -> 
 def test_points_in_sight_stop_at_the_first_wall() -> None:
     wall = segments_from_polygons([np.array([[4.0, -1.0], [5.0, -1.0], [5.0, 1.0], [4.0, 1.0]])])
     points = np.array([[3.0, 0.0], [6.0, 0.0], [0.0, 6.0], [0.0, 40.0]])
-    assert points_in_sight([0.0, 0.0], points, wall, 30.0).tolist() == [True, False, True, False]
+    depths = depth_map([0.0, 0.0], wall, 30.0)
+    assert in_sight([0.0, 0.0], depths, points).tolist() == [True, False, True, False]

@@ -20,11 +20,17 @@ from services.grounding.relations import (
     profile_dir,
     relation_distribution,
     resolve_weights,
-    save_weights,
     shipped_weights,
+    weights_to_json,
 )
 
 pytestmark = pytest.mark.unit
+
+
+def save_weights(weights: RelationWeights, path) -> None:
+    """Write a weights file as ``tbsnav train relations`` does (its folder made)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(weights_to_json(weights), encoding="utf-8")
 
 
 def box(name: str, x: float, y: float) -> SceneObject:

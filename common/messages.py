@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 import msgspec
 
 import schemas
-from common.scene import MAX_OBJECTS
+from common.limits import MAX_OBJECTS
 from common.tbs import ast
 
 __all__ = [

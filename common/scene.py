@@ -1,4 +1,5 @@
-"""Scene files (``tbsnav.scene/1``, DESIGN.md C2): load, validate, save, and the embedded default scene."""
+"""Scene files (``tbsnav.scene/1``, docs/perception.md): load, validate, save, and the embedded default
+scene."""
 
 from __future__ import annotations
 
@@ -20,6 +21,14 @@ from numpy.typing import NDArray
 from common.errors import UserError
 from common.geometry import as_points
 from common.labels import canonical_label, label_key
+from common.limits import (
+    MAX_COORDINATE_M,
+    MAX_EXTENT_M,
+    MAX_OBJECTS,
+    MAX_VERTICES,
+    MAX_WORLD_VERTICES,
+    MAX_YAW_RAD,
+)
 
 __all__ = [
     "LABEL_SUM_TOLERANCE",
@@ -54,25 +63,6 @@ SCENE_FORMAT = "tbsnav.scene/1"
 
 MAX_SCENE_BYTES = 16 * 1024 * 1024
 """Largest scene file read (the bus's message limit), so that a wrong path to a huge file fails fast."""
-
-MAX_OBJECTS = 1_000
-"""Most objects in one world, scene file or WorldModel message: the largest world the services answer
-for in well under a second (see docs/perception.md); more is refused, not slowed down to."""
-
-MAX_VERTICES = 10_000
-"""Most vertices in one polygon."""
-
-MAX_WORLD_VERTICES = 100_000
-"""Most vertices of all polygons of one world together (about 2 MB of WorldModel message)."""
-
-MAX_COORDINATE_M = 1e7
-"""Largest magnitude of a coordinate, metres: room for UTM northings, none for 1e308."""
-
-MAX_EXTENT_M = 10_000.0
-"""Largest side of a world's bounds (given, or made from its objects and robot), metres."""
-
-MAX_YAW_RAD = 1_000.0
-"""Largest magnitude of a yaw, radians (any angle is within ±π; more is a unit or typing error)."""
 
 LABEL_SUM_TOLERANCE = 0.01
 """A label distribution summing further than this from 1 is normalised with a warning."""
@@ -150,7 +140,7 @@ class SceneObject:
 
 @dataclass(frozen=True)
 class Scene:
-    """A world: the robot's pose, the planning area and the objects (DESIGN.md C2).
+    """A world: the robot's pose, the planning area and the objects (a scene file, docs/perception.md).
 
     ``warnings`` are what the loader accepted but a person should hear about
     (a label distribution far from summing to 1), each naming the object and

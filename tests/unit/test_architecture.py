@@ -243,3 +243,13 @@ def test_offline_commands_load_neither_zenoh_nor_the_bus_nor_other_commands():
     assert not any(within(m, maker) for m in everything for maker in ISOLATED)
     # `tbsnav parse` loads the language and the table of subcommands, nothing of the services.
     assert [m for m in parse if within(m, "services")] == ["services", "services.cli"]
+
+
+def test_the_wire_records_load_no_geometry():
+    """A client of the bus (the chat, a recorder) decodes messages without shapely or numpy."""
+    probe = "import sys, common.codec; print(sorted(m for m in ('shapely', 'numpy') if m in sys.modules))"
+    result = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, cwd=REPO, timeout=60, check=False
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"

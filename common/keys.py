@@ -1,4 +1,4 @@
-"""Every key expression of the bus (DESIGN.md C4), built from the robot id in one place."""
+"""Every key expression of the bus (docs/bus.md), built from the robot id in one place."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Label names: the matching key of DESIGN.md C2 and the canonical CamelCase spelling."""
+"""Label names: the key under which they match (docs/perception.md) and the canonical CamelCase spelling."""
 
 from __future__ import annotations
 
@@ -46,7 +46,7 @@ def _strip_plural(text: str) -> str:
 
 
 def label_key(name: str) -> str:
-    """Return the key under which label names match (DESIGN.md C2).
+    """Return the key under which label names match (see docs/perception.md, the scene file).
 
     Matching ignores letter case, spaces, ``_`` and ``-``, and a plural ``s``
     that does not follow another ``s``::

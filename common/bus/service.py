@@ -124,7 +124,7 @@ class _Timer:
 
 
 class Service(Node):
-    """A long-running process on the bus, with the lifecycle of DESIGN.md.
+    """A long-running process on the bus, with the lifecycle of docs/bus.md.
 
     Subclasses set ``name``, declare their endpoints in :meth:`declare` with
     :meth:`publisher`, :meth:`subscribe`, :meth:`answer`, :meth:`asker` and

@@ -145,7 +145,7 @@ def leaves(constraint: Constraint | None) -> Iterator[Leaf]:
         yield from leaves(constraint.right)
 
 
-# --- JSON form (DESIGN.md C3) -------------------------------------------------------------
+# --- JSON form (docs/tbs.md) --------------------------------------------------------------
 
 
 def constraint_to_json(constraint: Constraint | None) -> dict[str, Any] | None:

@@ -1,4 +1,4 @@
-"""The gateway's conversation: commands in flight, clarifications, and the replies of DESIGN.md C4."""
+"""The gateway's conversation: commands in flight, clarifications, and the replies (docs/gateway.md)."""
 
 from __future__ import annotations
 

@@ -216,7 +216,7 @@ class GroundingResult:
         }
 
     def to_c3(self, text: str) -> dict[str, Any]:
-        """The ``tbsnav ground --json`` object of DESIGN.md C3, plus grounding's own fields."""
+        """The ``tbsnav ground --json`` object (docs/grounding.md), plus grounding's own fields."""
         findings = msgspec.to_builtins(self._findings())
         return {"text": text, "action": self.command.action, "mode": self.command.mode, **findings}
 

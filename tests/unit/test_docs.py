@@ -141,3 +141,28 @@ def test_a_broken_link_or_path_is_caught(tmp_path: Path):
     assert DOCS_PATH.findall("see docs/tbs.md. and docs/img/x.png)") == ["docs/tbs.md", "docs/img/x.png"]
     assert CONTRACT_WORDS.search("the JSON of C3") and CONTRACT_WORDS.search("see DESIGN.md")
     assert not CONTRACT_WORDS.search("C++ and 3C and C10")
+
+
+def test_no_file_cites_a_page_that_is_not_in_the_repository():
+    """Docstrings, comments and pages cite the project's own docs: the design page lives elsewhere."""
+    citing = [
+        f"{path.relative_to(REPO)}:{number}"
+        for path in citing_files()
+        for number, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1)
+        if "DESIGN.md" in line
+    ]
+    assert citing == [], citing
+
+
+def test_the_layout_page_names_every_module():
+    text = (REPO / "docs" / "layout.md").read_text(encoding="utf-8")
+    named = set(re.findall(r"[\w]+", text))
+    modules = [
+        path
+        for folder in ("common", "services", "schemas")
+        for path in (REPO / folder).rglob("*.py")
+        if path.stem not in {"__init__", "__main__"} and "__pycache__" not in path.parts
+    ]
+    assert len(modules) > 100
+    missing = sorted(str(p.relative_to(REPO)) for p in modules if p.stem not in named)
+    assert missing == [], missing

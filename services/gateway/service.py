@@ -15,7 +15,9 @@ from common import messages
 from common.bus import Responder, Service, WorldAndPose, service_main
 from common.codec import MessageError
 from common.keys import Keys
+from common.scene import Pose
 from common.system import load_system
+from common.world import World
 from services.gateway.dialogue import (
     Conversation,
     ConversationSettings,
@@ -49,6 +51,8 @@ class GatewayService(Service):
         self.responders: dict[str, Responder] = {}
         self.delay_grounding_s = delay_grounding_s
         self._delayed_groundings: deque[tuple[float, messages.Grounding]] = deque()
+        self._descriptions: dict[str, str] = {}
+        self._described_in: tuple[World, Pose] | None = None
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -187,13 +191,23 @@ class GatewayService(Service):
 
     # -- outputs --
     def describe(self, object_id: str) -> str:
-        """Words for an object, from the latest world and pose."""
-        if self.latest.world is None or self.latest.pose is None:
+        """Words for an object, from the latest world and pose (kept until either changes: the same
+        candidates come back command after command, and each description reads the whole world)."""
+        world, pose = self.latest.world, self.latest.pose
+        if world is None or pose is None:
             return f"object {object_id}"
-        try:
-            return describe_object(self.latest.world, self.latest.pose, object_id)
-        except KeyError:
-            return f"object {object_id}"
+        described_in = self._described_in
+        if described_in is None or described_in[0] is not world or described_in[1] != pose:
+            self._described_in = (world, pose)  # held, so its id is not another world's
+            self._descriptions.clear()
+        words = self._descriptions.get(object_id)
+        if words is None:
+            try:
+                words = describe_object(world, pose, object_id)
+            except KeyError:
+                words = f"object {object_id}"
+            self._descriptions[object_id] = words
+        return words
 
     def _send(self, replies: dict[str, messages.CommandReply]) -> None:
         for command_id, reply in replies.items():

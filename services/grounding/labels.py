@@ -33,6 +33,9 @@ class LabelPosteriors:
     matrix: NDArray[np.float64]
     unseen: tuple[str, ...]
     readings: dict[str, LabelReading] = field(default_factory=dict)
+    columns: dict[str, int] = field(default_factory=dict)
+    """The column of each command symbol and each name in play, as written: each is read into its key
+    once, here, not again at every look-up."""
 
     def label_of(self, symbol: str) -> str:
         """The label a command symbol was read as (itself unless it had words left out)."""
@@ -40,6 +43,9 @@ class LabelPosteriors:
         return symbol if reading is None else reading.label
 
     def _column(self, label: str) -> int | None:
+        known = self.columns.get(label)
+        if known is not None:
+            return known
         key = label_key(self.label_of(label))
         for k, name in enumerate(self.names):
             if label_key(name) == key:
@@ -77,6 +83,7 @@ def label_posteriors(
     """
     if not epsilon > 0:
         raise ValueError(f"epsilon must be positive, got {epsilon}")
+    symbols = tuple(symbols)
     names: dict[str, str] = {}
     key_of: dict[str, str] = {}
     for obj in objects:
@@ -105,9 +112,13 @@ def label_posteriors(
         matrix[row, first_unseen:] = epsilon
     totals = matrix.sum(axis=1, keepdims=True)
     np.divide(matrix, totals, out=matrix, where=totals > 0)
+    columns = {name: column[key] for key, name in [*names.items(), *unseen.items()]}
+    for symbol in symbols:
+        columns[symbol] = column[label_key(readings[label_key(symbol)].label)]
     return LabelPosteriors(
         names=(*names.values(), *unseen.values()),
         matrix=matrix,
         unseen=tuple(unseen.values()),
         readings=readings,
+        columns=columns,
     )

@@ -89,3 +89,20 @@ def test_rows_and_posteriors_are_distributions(label_sets, symbols) -> None:
     assert posteriors.matrix.sum(axis=1) == pytest.approx([1.0] * len(objects))
     for symbol in symbols:
         assert posteriors.posterior(symbol).sum() == pytest.approx(1.0)
+
+
+def test_each_name_is_read_into_its_key_once_not_at_every_look_up(monkeypatch):
+    from services.grounding import labels as module
+
+    objects = [
+        SceneObject("a", ((0, 0), (1, 0), (1, 1)), {"Car": 0.8, "Grass": 0.2}),
+        SceneObject("b", ((2, 0), (3, 0), (3, 1)), {"Grass": 1.0}),
+    ]
+    posteriors = label_posteriors(objects, ["Car", "RedCar", "Tree"])
+    reads: list[str] = []
+    monkeypatch.setattr(module, "label_key", lambda name: reads.append(name) or name.lower())
+    for label in ("Car", "RedCar", "Tree", "Grass", "Car", "Car"):
+        posteriors.posterior(label)
+    assert reads == []
+    assert posteriors.column_of("RedCar") == posteriors.column_of("Car")  # "red" left out
+    assert posteriors.likelihood("Tree")[0] > 0  # unseen: a small mass on every labelled object

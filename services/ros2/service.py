@@ -324,11 +324,7 @@ class Ros2Bridge(Service):
         self.hand_on(
             lambda: self.report("malformed", text, key=TOPICS["command"]), "refusal", TOPICS["command"]
         )
-        self._ros.publish_reply(
-            messages.CommandReply(
-                stamp_ns=codec.now_ns(), source=self.name, status="error", message=text, command_id=""
-            )
-        )
+        self._ros.publish_reply(messages.command_reply(self.name, "error", text))
 
     def _serve_commands(self) -> None:
         while True:

@@ -81,41 +81,6 @@ class _Follow:
     required: bool
 
 
-class _LatestSlot:
-    """The newest message of a latest-value key not yet handled, filled on Zenoh's thread, emptied on the
-    worker."""
-
-    def __init__(self, handler: Callable[[Any], None]) -> None:
-        self._handler = handler
-        self._message: Message | None = None
-        self._lock = threading.Lock()
-
-    def put(self, message: Message) -> bool:
-        """Keep ``message`` in place of any older one; returns whether the slot was empty (then the
-        caller enqueues :meth:`run`)."""
-        with self._lock:
-            empty = self._message is None
-            self._message = message
-        return empty
-
-    @property
-    def waiting(self) -> Message | None:
-        """The message waiting for the worker, if any."""
-        return self._message
-
-    def clear(self) -> None:
-        """Forget the waiting message (its work item could not be enqueued)."""
-        with self._lock:
-            self._message = None
-
-    def run(self) -> None:
-        """Hand the newest message to the handler (on the worker)."""
-        with self._lock:
-            message, self._message = self._message, None
-        if message is not None:
-            self._handler(message)
-
-
 @dataclass
 class _Timer:
     period_s: float
@@ -167,7 +132,6 @@ class Service(Node):
         self._inbox: queue.Queue[_Work] = queue.Queue(maxsize=queue_size)
         self._timers: list[_Timer] = []
         self._follows: list[_Follow] = []
-        self._latest_slots: dict[str, _LatestSlot] = {}
         self._token: Any = None
         self._error_publisher = Publisher(session, keys.error(self.name), schemas.SERVICE_ERROR, self.name)
 
@@ -205,25 +169,10 @@ class Service(Node):
         def take(message: Message) -> None:
             self._enqueue(_Work(partial(handler, message), what), key)
 
-        self.listen(key_name, take, self._refuse)
+        def refuse(received: str, error: MessageError) -> None:
+            self._enqueue(_Work(partial(self._malformed, received, error), "malformed"), received)
 
-    def _refuse(self, received: str, error: MessageError) -> None:
-        self._enqueue(_Work(partial(self._malformed, received, error), "malformed"), received)
-
-    def _subscribe_latest(self, key_name: str, handler: Callable[[Any], None]) -> None:
-        """Subscribe a latest-value key: ``handler`` takes, on the worker, the newest message only.
-
-        A world or pose that arrives while an older one still waits replaces
-        it: a busy worker catches up with one item, not a queue of stale copies.
-        """
-        what, key = f"{key_name} message", self.keys.by_name(key_name)
-        slot = self._latest_slots[key_name] = _LatestSlot(handler)
-
-        def take(message: Message) -> None:
-            if slot.put(message) and not self._enqueue(_Work(slot.run, what), key):
-                slot.clear()  # dropped (the queue is full): the next message is enqueued again
-
-        self.listen(key_name, take, self._refuse)
+        self.listen(key_name, take, refuse)
 
     def tap(
         self,
@@ -323,9 +272,6 @@ class Service(Node):
     def follow(self, key_name: str, handler: Callable[[Any], None], *, required: bool = True) -> None:
         """Subscribe a latest-value topic (the world, the pose) and fetch its current value at start.
 
-        Only the newest message waits for the worker (an older one still
-        waiting is replaced), so a service busy with a command takes the
-        latest world afterwards, once.
         Once everything is declared, :meth:`start` asks the key's answerer for
         the latest message (the declaration must list the key under ``asks``)
         and hands it to ``handler``, so a late-joining service needs no
@@ -335,7 +281,7 @@ class Service(Node):
         it; otherwise, or when not required, the service starts after one
         unanswered query and waits for the next message.
         """
-        self._subscribe_latest(key_name, handler)
+        self.subscribe(key_name, handler)
         self._follows.append(_Follow(self.asker(key_name), handler, key_name, required))
 
     def watch_liveliness(self, handler: Callable[[str, bool], None]) -> None:
@@ -390,11 +336,9 @@ class Service(Node):
         return True
 
     # -- internals --
-    def _enqueue(self, work: _Work, received: str, responder: Responder | None = None) -> bool:
-        """Queue ``work`` for the worker; returns ``False`` (reported) when the queue is full."""
+    def _enqueue(self, work: _Work, received: str, responder: Responder | None = None) -> None:
         try:
             self._inbox.put_nowait(work)
-            return True
         except queue.Full:
             # Called on Zenoh's thread: say so at once rather than stall delivery.
             self.stats["overloaded"] += 1
@@ -402,7 +346,6 @@ class Service(Node):
             payload = self.report("overloaded", text, key=received)
             if responder is not None:
                 responder.fail_with(payload)
-            return False
 
     def _malformed(self, key: str, error: MessageError) -> bytes:
         self.stats["malformed"] += 1

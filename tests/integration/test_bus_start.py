@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import threading
 
-import msgspec
 import pytest
 from support import bus_flags, run_tbsnav, serving, wait_until
 
 import schemas
-from common import codec, messages
+from common import messages
 from common.bus import Responder, Service, StartError
-from common.bus.service import _Work
 from common.system import Endpoint, Participant
 
 pytestmark = pytest.mark.integration
@@ -123,37 +121,3 @@ def test_a_service_process_without_perception_exits_one_naming_what_is_missing(r
         "(last try: unreachable); is perception running?"
     )
     assert "Traceback" not in result.stderr
-
-
-def test_a_busy_worker_takes_the_newest_followed_value_once_not_every_stale_copy(session_factory, keys):
-    follower = Follower(session_factory(), keys)
-    follower.follow_timeout_s = 0.1
-    busy, release = threading.Event(), threading.Event()
-
-    def block() -> None:
-        busy.set()
-        release.wait(timeout=30)
-
-    bus = session_factory()
-    publisher = bus.declare_publisher(keys.world)
-    poses = bus.declare_publisher(keys.pose)
-    with serving(follower):
-        wait_until(lambda: publisher.matching_status.matching, what="the follower's subscription")
-        follower._enqueue(_Work(block, "a long command"), "test")  # the worker is busy with a command
-        assert busy.wait(timeout=10)
-        for seq in range(1, 6):
-            publisher.put(codec.encode(msgspec.structs.replace(WORLD, seq=seq)))
-        for seq in range(3):  # a plain subscription, for comparison, queues every message
-            poses.put(codec.encode(messages.RobotPose(stamp_ns=seq, source="t", x=0.0, y=0.0, yaw=0.0)))
-        # Every message has reached the follower's callbacks before the worker is free again.
-        slot = follower._latest_slots["world"]
-        wait_until(
-            lambda: slot.waiting is not None and slot.waiting.seq == 5, what="the last world delivered"
-        )
-        wait_until(lambda: follower._inbox.qsize() == 4, what="the poses delivered")
-        release.set()
-        wait_until(lambda: len(follower.poses) == 3, what="the poses handled")
-        wait_until(lambda: follower.worlds and follower.worlds[-1].seq == 5, what="the newest world handled")
-    assert [w.seq for w in follower.worlds] == [5]
-    publisher.undeclare()
-    poses.undeclare()

@@ -7,6 +7,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any, ClassVar
 
+import msgspec
 import zenoh
 
 from common import codec, messages
@@ -16,11 +17,9 @@ from common.keys import Keys
 from common.messages import Message
 from common.system import DeclarationError, Endpoint, Participant, load_system
 from common.tbs import is_search
+from common.zenoh_flags import DEFAULT_SEARCH_TIMEOUT_S
 
 __all__ = ["DEFAULT_SEARCH_TIMEOUT_S", "Node"]
-
-DEFAULT_SEARCH_TIMEOUT_S = 930.0
-"""How long a client waits for a search's answer (a little longer than the gateway's search deadline)."""
 
 
 class Node:
@@ -112,9 +111,16 @@ class Node:
         except MessageError as error:
             return self._failure(f"not sent: {error}", text)
         except QueryFailed as error:
-            return self._failure(_gateway_failure(error, timeout, self.via), text)
+            return self._failure(_gateway_failure(error, timeout, self.via, router=self._has_router()), text)
         assert isinstance(reply, messages.CommandReply)  # the asker decodes only that
         return reply
+
+    def _has_router(self) -> bool:
+        """Whether this session is connected to a router now (which the chat's errors name apart)."""
+        try:
+            return any(True for _ in self.session.info.routers_zid())
+        except Exception:  # a closed session: no router either way
+            return False
 
     def declare_stop(self) -> None:
         """Declare the publisher of :meth:`stop_robot` now (a node declares everything when it starts)."""
@@ -136,8 +142,14 @@ class Node:
         key_name: str,
         on_message: Callable[[Any], None],
         on_malformed: Callable[[str, MessageError], None] | None = None,
+        *,
+        with_key: bool = False,
     ) -> None:
         """Subscribe a declared key; runs on Zenoh's receive thread, so both handlers must only hand on.
+
+        With ``with_key``, ``on_message(message, key)`` gets the key the sample came on as well: of a
+        wildcard subscription (every service's errors) the key, which access control ties to the
+        logins that may publish there, is who sent it.
 
         Each valid message (a record of the key's schema) goes to
         ``on_message``; a payload that does not decode goes to
@@ -164,9 +176,30 @@ class Node:
             except MessageError as error:
                 malformed(str(sample.key_expr), error)
                 return
-            on_message(message)
+            if with_key:
+                on_message(message, str(sample.key_expr))
+            else:
+                on_message(message)
 
         self._inputs.append(self.session.declare_subscriber(key, on_sample))
+
+    def attributed(self, error: messages.ServiceError, key: str) -> messages.ServiceError:
+        """A ServiceError with its ``service`` set from the error key it came on, never the sender's word.
+
+        Access control lets each login publish on its own service's error key only, so the key says
+        who reports; a ``service`` field naming another is forgery (or a bug), logged and overruled.
+        """
+        try:
+            origin = self.keys.service_from_error(key)
+        except ValueError:
+            origin = f"unknown sender on {key}"
+        if error.service != origin:
+            self.stats["misattributed"] += 1
+            self.log.warning(
+                "an error on %s says it is from %r; taken as %s's", key, error.service[:64], origin
+            )
+            error = msgspec.structs.replace(error, service=origin)
+        return error
 
     def listen_liveliness(self, on_change: Callable[[str, bool], None]) -> None:
         """Follow the robot's liveliness tokens: ``on_change(service, alive)`` on Zenoh's receive thread
@@ -212,12 +245,18 @@ class Node:
         self._stop_publisher = None
 
 
-def _gateway_failure(error: QueryFailed, timeout: float, via: str | None) -> str:
+def _gateway_failure(error: QueryFailed, timeout: float, via: str | None, *, router: bool) -> str:
+    """Words for a query to the gateway that failed; ``router``: whether this session still has a router."""
     where = via or "no router configured"
     if error.reason == "unreachable":
+        if router:
+            return (
+                f"the gateway is not reachable ({where}): the router is there, but no gateway answers "
+                f"{error.key}. Is the gateway running (`tbsnav status`), or did it crash?"
+            )
         return (
-            f"the gateway is not reachable ({where}): nobody answers {error.key} (no router there, or "
-            "no gateway behind it). Is `tbsnav up` running?"
+            f"the gateway is not reachable ({where}): no router there, the connection to it is lost. "
+            "Is `tbsnav up` running?"
         )
     if error.reason == "no_reply":
         return f"the gateway did not answer within {timeout:g} s ({where}, {error.key})"

@@ -36,6 +36,7 @@ from services.grounding.between import between_acceptance, reference_pairs
 from services.grounding.facades import FACADE_RELATIONS, door_sides
 from services.grounding.features import WorldGeometry, pair_geometry, world_geometry
 from services.grounding.labels import BUILDING, LabelPosteriors, label_posteriors
+from services.grounding.options import COMPOSITIONS, DEFAULT_ALPHA
 from services.grounding.proximity import PROJECTIVE, nearest_on_side
 from services.grounding.relations import (
     RelationWeights,
@@ -76,9 +77,6 @@ class PathCostUnavailable(RuntimeError):
     """Raised by a path-cost function that cannot answer now; grounding then goes on without the factor."""
 
 
-COMPOSITIONS = ("graded", "paper")
-"""How constraint trees are combined (see :class:`GroundingSettings`)."""
-
 ACCEPTANCE_CLIP = 1e-9
 """Acceptabilities are kept this far from 0 and 1, so that the odds of a sure relation stay finite."""
 
@@ -94,7 +92,7 @@ class GroundingSettings:
     """Mass of a command symbol that no object carries, in each labelled object's distribution (Sec. V-B)."""
     building_threshold: float = 0.5
     """P_o(Building) above which a reference gets the PCA-axis and nearest-vertex features."""
-    alpha: float = 0.4
+    alpha: float = DEFAULT_ALPHA
     """Weight of the path-cost factor exp(-alpha c'_ij); c' is 0 for the cheapest candidate pair, 1 for the
     dearest, so the factor changes no ratio of probabilities by more than e^alpha: it breaks near-ties."""
     path_cost: bool = True
@@ -235,7 +233,13 @@ class GroundingResult:
         return {"text": text, "action": self.command.action, "mode": self.command.mode, **findings}
 
     def to_message(
-        self, command_id: str, text: str, *, source: str, deadline_ns: int | None = None
+        self,
+        command_id: str,
+        text: str,
+        *,
+        source: str,
+        deadline_ns: int | None = None,
+        share: str = "",
     ) -> messages.Grounding:
         """The ``tbsnav.Grounding/1`` message of this result, from ``source``, stamped now."""
         return messages.Grounding(
@@ -243,6 +247,7 @@ class GroundingResult:
             source=source,
             command_id=command_id,
             text=text,
+            share=share,
             command=self.command,
             pose=pose_record(self.pose),
             world_seq=self.world_seq,

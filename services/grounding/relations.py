@@ -12,11 +12,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import expit
 
 from common.errors import UserError
-from common.system import DEPLOY_DIR
 from services.grounding.features import FEATURE_SETS, PairGeometry, linear_scores
+from services.grounding.options import DEFAULT_FEATURE_SET
 
 __all__ = [
     "DEFAULT_FEATURE_SET",
@@ -40,8 +39,6 @@ __all__ = [
     "weights_to_json",
 ]
 
-DEFAULT_FEATURE_SET = "relative"
-"""The feature set of the weights grounding uses unless told otherwise (see docs/grounding.md)."""
 
 WEIGHTS_FORMAT = "tbsnav.relation-weights/1"
 """The ``format`` field of a weights file."""
@@ -56,7 +53,7 @@ WEIGHTS_DIR = Path(__file__).with_name("weights")
 """Where the shipped weights live."""
 
 PROFILES_ENV = "TBSNAV_PROFILES"
-"""Environment variable naming the folder of profiles (default ``deploy/profiles``)."""
+"""Environment variable naming the folder of profiles (default ``profiles`` in the working folder)."""
 
 
 class WeightsError(UserError):
@@ -150,9 +147,19 @@ def applicability(
     v, c = acceptability_vector(weights, relation)
     values = linear_scores(pairs, weights.features, v)
     np.add(values, c, out=values)
-    expit(values, out=values)
+    _logistic_in_place(values)
     values[np.arange(len(references)), references] = 0.0
     return values
+
+
+def _logistic_in_place(values: NDArray[np.float64]) -> None:
+    """σ(x) = 1 / (1 + e^-x) in place, by numpy, as scipy.special's expit computes it (importing
+    scipy.special cost every grounding start a second on a loaded machine); e^-x overflowing gives 0."""
+    np.negative(values, out=values)
+    with np.errstate(over="ignore"):
+        np.exp(values, out=values)
+    np.add(values, 1.0, out=values)
+    np.reciprocal(values, out=values)
 
 
 def weights_to_json(weights: RelationWeights, extra: Mapping[str, Any] | None = None) -> str:
@@ -316,15 +323,16 @@ def shipped_weights(feature_set: str = DEFAULT_FEATURE_SET) -> RelationWeights:
 
 
 def profile_dir(name: str) -> Path:
-    """The folder of profile ``name``: ``$TBSNAV_PROFILES/NAME`` or ``deploy/profiles/NAME``.
+    """The folder of profile ``name``: ``$TBSNAV_PROFILES/NAME`` or ``./profiles/NAME``.
 
-    A name with a ``/`` is taken as the folder itself.
+    A name with a ``/`` is taken as the folder itself. The default is under the working folder, not
+    the installed package: a person's examples are theirs, not the program's.
     """
     if not name or name in {".", ".."}:
         raise WeightsError(f"not a profile name: {name!r}")
     if "/" in name or os.sep in name:
         return Path(name)
-    root = Path(os.environ.get(PROFILES_ENV) or DEPLOY_DIR / "profiles")
+    root = Path(os.environ.get(PROFILES_ENV) or Path.cwd() / "profiles")
     return root / name
 
 

@@ -151,6 +151,7 @@ class Ros2Bridge(Service):
         parser.add_argument(
             "--frame",
             default=DEFAULT_FRAME,
+            metavar="ID",
             help=f"the map frame id of everything sent (default {DEFAULT_FRAME})",
         )
         parser.add_argument(
@@ -179,9 +180,20 @@ class Ros2Bridge(Service):
             dest="ros_args",
             nargs=argparse.REMAINDER,
             default=[],
+            metavar="ARGS",
             help="ROS's own arguments, last on the line: -r FROM:=TO remaps a topic, -r __ns:=/r1 puts the "
             "node in a robot's namespace, -p NAME:=VALUE sets a parameter",
         )
+
+    @classmethod
+    def check_installed(cls) -> None:
+        """rclpy comes with the ROS 2 extra, which ``make demo`` does not install."""
+        try:
+            import rclpy  # noqa: F401
+        except ImportError:
+            raise ValueError(
+                "rclpy is not installed; install the ROS 2 extra: pip install -e '.[ros2]'"
+            ) from None
 
     @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:
@@ -456,14 +468,6 @@ def main(argv: list[str] | None = None) -> int:
     environ = ros_environment()
     if environ is not None:
         os.execve(sys.executable, [sys.executable, "-m", "services.ros2.service", *argv], environ)
-    try:
-        import rclpy  # noqa: F401
-    except ImportError:
-        print(
-            "tbsnav ros2: rclpy is not installed; install the ROS 2 extra: pip install -e '.[ros2]'",
-            file=sys.stderr,
-        )
-        return 2
     return service_main(Ros2Bridge, argv)
 
 

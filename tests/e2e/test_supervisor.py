@@ -10,6 +10,7 @@ import signal
 import socket
 import subprocess
 import sys
+import sysconfig
 import threading
 import time
 import uuid
@@ -424,6 +425,47 @@ def test_a_signal_while_up_imports_ends_it_at_once_without_traceback(tmp_path):
     assert port_free(endpoint) and not list(tmp_path.iterdir())
 
 
+_COMMAND = Path(sys.executable).parent / "tbsnav"
+"""The ``tbsnav`` command as people run it (the virtual environment's script, with its start-up file)."""
+
+
+def _python_s_own_start(err: str) -> bool:
+    """Whether a traceback lies wholly in the interpreter's own first imports, before any file of the
+    virtual environment runs (where no program can set a handler; deploy/python/README.md)."""
+    in_python = any(mark in err for mark in ("Fatal Python error: init_", "<frozen site>"))
+    return in_python and "site-packages" not in err and str(REPO) not in err
+
+
+def test_tbsnav_up_stopped_at_any_moment_of_its_start_exits_cleanly(tmp_path):
+    assert (Path(sysconfig.get_path("purelib")) / "00-tbsnav-hold-signals.pth").exists(), "make install"
+    outcomes: list[tuple[float, int | None, str]] = []
+    for step in range(40):
+        delay = step * 0.01
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        logs = tmp_path / f"run{step}"
+        # A session (process group) of its own, signalled whole, as a terminal's Ctrl-C is.
+        process = subprocess.Popen(
+            [str(_COMMAND), "up", "-l", endpoint, "--log-dir", str(logs)],
+            cwd=REPO,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        time.sleep(delay)  # the moment of the signal is what varies
+        os.killpg(process.pid, signal.SIGINT)
+        _out, err = process.communicate(timeout=30)
+        outcomes.append((delay, process.returncode, err))
+        assert port_free(endpoint), delay
+    tracebacks = [(d, code, err) for d, code, err in outcomes if "Traceback" in err or "Fatal" in err]
+    ours = [(d, code, err[-1500:]) for d, code, err in tracebacks if not _python_s_own_start(err)]
+    assert ours == [], ours
+    # Killed by the signal before Python set any handler (-2, nothing printed), or stopped cleanly.
+    assert {code for _, code, err in outcomes if not _python_s_own_start(err)} <= {0, -signal.SIGINT}
+    # Once Python itself has started (well within 0.2 s, even on a loaded machine), every stop is clean.
+    assert all(code == 0 for d, code, _ in outcomes if d >= 0.2), [(d, c) for d, c, _ in outcomes]
+
+
 @pytest.mark.parametrize(
     ("sig", "moment"),
     [
@@ -464,3 +506,22 @@ def test_without_a_router_clients_say_so_in_one_plain_line(command):
         f"tbsnav {command[0]}: no router at {endpoint}: start the system with `tbsnav up`"
     ], result.stderr
     assert ".rs" not in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_second_up_on_a_taken_port_refuses_and_touches_nothing_of_the_running_one(tmp_path):
+    # What holds the port needs not be a router: a second `tbsnav up` must refuse before writing anything.
+    with socket.socket() as holder:
+        holder.bind(("127.0.0.1", 0))
+        holder.listen()
+        port = holder.getsockname()[1]
+        logs = tmp_path / "logs"
+        logs.mkdir()
+        running = {"up.log": "the running system's own lines\n", "router.log": "its router\n"}
+        for name, text in running.items():
+            (logs / name).write_text(text)
+        result = run_tbsnav(["up", "-l", f"tcp/127.0.0.1:{port}", "--log-dir", str(logs)], timeout=60)
+    assert result.returncode == 1, result.stderr
+    assert f"already listens on tcp/127.0.0.1:{port}" in result.stderr
+    assert f"-e tcp/127.0.0.1:{port}" in result.stderr
+    assert f"e.g. -l tcp/127.0.0.1:{port + 1}" in result.stderr
+    assert {path.name: path.read_text() for path in logs.iterdir()} == running

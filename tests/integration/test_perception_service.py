@@ -126,15 +126,15 @@ def test_a_bad_scene_or_setting_exits_2_naming_it(router_endpoint, keys, tmp_pat
     flags = bus_flags(router_endpoint, keys.robot)
     assert main(["--scene", str(path), *flags]) == 2
     assert "objects[0].id: expected a non-empty string" in capsys.readouterr().err
-    assert main(["--rate", "-1", *flags]) == 2
-    assert "--rate: expected 0..1000 Hz" in capsys.readouterr().err
+    assert main(["--publish-rate", "-1", *flags]) == 2
+    assert "--publish-rate: expected 0..1000 Hz" in capsys.readouterr().err
     assert main(["--sensed", "--range-noise", "-0.1", *flags]) == 2
     assert "range_noise_m" in capsys.readouterr().err
 
 
 def test_the_service_runs_as_a_process_and_stops_on_sigterm(router_endpoint, session_factory, keys, client):
     process = tbsnav_process(
-        ["perception", "--sensed", "--rate", "5", *bus_flags(router_endpoint, keys.robot)]
+        ["perception", "--sensed", "--publish-rate", "5", *bus_flags(router_endpoint, keys.robot)]
     )
     try:
         observer = session_factory()
@@ -156,15 +156,21 @@ def test_a_pose_outside_the_world_is_refused_naming_the_field_and_the_robot_stay
     before = client.asker("world").ask(timeout=5.0)
     publisher = client.publisher("pose_set")
     wait_until(lambda: publisher.matched, what="perception to subscribe pose_set")
-    publisher.put(pose_message(1e308, 0.0, 0.0))
+    # Refused as it is decoded (no robot has such a map): sent unchecked, as a faulty sender would.
+    publisher.put_encoded(codec.encode(pose_message(1e308, 0.0, 0.0), validate=False))
+    error = errors.next()
+    assert error.reason == "malformed" and error.key == keys.pose_set
+    assert error.message == "invalid: x: expected a number at most 10,000,000"
+    publisher.put(pose_message(100.0, 0.0, 0.0))
     error = errors.next()
     assert error.reason == "malformed" and error.key == keys.pose_set
     assert error.message == (
-        "pose_set refused: x: 1e+308 lies outside the world's bounds, x in [-2, 24]; "
+        "pose_set refused: x: 100 lies outside the world's bounds, x in [-2, 24]; "
         "the robot stays at (10, 0, yaw 1.5708)"
     )
-    publisher.put(pose_message(10.0, 1.0, 1e9))
-    assert "yaw: 1e+09 rad is beyond ±1000 rad" in errors.next().message
+    spun = {"schema": schemas.ROBOT_POSE, "stamp_ns": 1, "source": "tester", "x": 10.0, "y": 1.0, "yaw": 1e9}
+    publisher.put_encoded(msgpack.packb(spun))  # raw: a record built here would normalise its yaw
+    assert "yaw: expected a number at most 1,000" in errors.next().message
     pose = client.asker("pose").ask(timeout=5.0)
     assert (pose.x, pose.y, pose.yaw) == (10.0, 0.0, 1.5708)
     assert client.asker("world").ask(timeout=5.0).seq == before.seq

@@ -45,7 +45,8 @@ def bad_world(fault: str) -> tuple[messages.WorldModel, str]:
         return world, "objects[14].polygon: the outline crosses or touches itself at (16, 15.5)"
     if fault == "huge coordinate":
         car.polygon[1][0] = 1e308
-        return world, "objects[14].polygon[1][0]: 1e+308 is beyond ±1e+07 m"
+        # Refused where the message is decoded (its index named), before the loader sees it.
+        return world, "objects[14].polygon[1][0]: expected a number at most 10,000,000"
     if fault == "far outside":
         world.objects[14] = msgspec.structs.replace(
             car, polygon=[[5000.0, 5000.0], [5001.0, 5000.0], [5001.0, 5001.0]]
@@ -136,10 +137,10 @@ def test_a_bad_world_is_refused_naming_object_and_field_and_the_last_good_one_st
         put(bus, keys.world, world)
         error = errors.next(lambda m: m.reason == "malformed")
         assert words in error.message and error.key == keys.world
-        if fault != "too many objects":
-            assert "(object id '15')" in error.message
-        else:
+        if fault == "too many objects":
             assert f"{MAX_OBJECTS}" in error.message
+        elif fault != "huge coordinate":
+            assert "(object id '15')" in error.message
         assert service.latest.world.seq == 1 and service.latest.world.objects == good.objects
         # The next good world is taken as usual.
         put(bus, keys.world, msgspec.structs.replace(GOOD, seq=3))
@@ -221,9 +222,10 @@ def test_planning_prepares_a_world_on_arrival_and_drops_work_past_its_deadline(s
     with serving(planning_service(session_factory(), keys)) as service:
         put(bus, keys.world, GOOD)
         wait_for_seq(service, 1)
-        # Prepared when it arrived: a command's path costs compute no distance field.
+        # Prepared when it arrived (the world is taken before it is prepared, on the service's worker,
+        # so the test waits for the preparation): a command's path costs compute no distance field.
+        wait_until(lambda: service.planner.fields.computed == len(GOOD.objects), what="the world prepared")
         computed = service.planner.fields.computed
-        assert computed == len(GOOD.objects)
         query = PathCostQuery(goals=("14", "15", "16"))
         live = query_to_message(
             query,

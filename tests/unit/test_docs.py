@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import re
+import shutil
+import subprocess
 from functools import cache
 from pathlib import Path
 
@@ -166,3 +169,29 @@ def test_the_layout_page_names_every_module():
     assert len(modules) > 100
     missing = sorted(str(p.relative_to(REPO)) for p in modules if p.stem not in named)
     assert missing == [], missing
+
+
+def test_the_front_page_says_what_make_test_installs_and_what_happens_without_root():
+    tools = re.search(r"^SYSTEM_TOOLS := (.*)$", (REPO / "Makefile").read_text(encoding="utf-8"), re.M)
+    assert tools is not None
+    packages = [pair.partition(":")[2] for pair in tools.group(1).split()]
+    said = " ".join((REPO / "README.md").read_text(encoding="utf-8").split())
+    assert "Both need only Python" not in said
+    head = said[said.index("## Two commands") : said.index("## A five-minute tour")]
+    assert all(package.lower() in head.lower() for package in packages), packages
+    assert "apt-get" in head and "root" in head and "sudo" in head
+
+
+def test_without_root_make_names_the_missing_packages_and_installs_nothing(tmp_path):
+    runuser = shutil.which("runuser")
+    if os.geteuid() != 0 or runuser is None:
+        pytest.skip("needs root, to run make as another user")
+    command = [runuser, "-u", "nobody", "--", "make", "-s", "-C", str(REPO), "system-tools"]
+    missing = "SYSTEM_TOOLS=tbsnav-no-such-tool:tbsnav-no-such-package"
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+    result = subprocess.run(
+        [*command, missing], capture_output=True, text=True, timeout=60, check=False, env=env
+    )
+    assert result.returncode != 0
+    assert "the tests need tbsnav-no-such-package" in result.stderr
+    assert "apt-get install -y tbsnav-no-such-package" in result.stderr and "E:" not in result.stderr

@@ -13,7 +13,11 @@ $(VENV)/.installed-test: pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
+# Every numba kernel compiled once, ahead of need, into the cache every process of this checkout loads
+# (`tbsnav kernels`: about a minute the first time, seconds after), so that no service's first start and
+# no test pays for a compile (docs/running.md#compiled-kernels).
 install: $(VENV)/.installed-test
+	$(BIN)/tbsnav kernels
 
 # What the tests need of the machine, from the distribution when missing: Debian's Chromium, which the
 # console's browser test drives through Playwright (whose own browser download cannot work here);

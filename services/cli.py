@@ -69,6 +69,10 @@ COMMANDS: dict[str, Entry] = {
         "reproduce shipped weights from the data in the repo",
         ("services.grounding.learning.cli", "services.planning.learning.cli"),
     ),
+    "kernels": Entry(
+        "compile grounding's and planning's numba kernels ahead of need, into the cache every service loads",
+        ("services.pipeline.kernels",),
+    ),
     "up": Entry(
         "start the router, perception, planning, grounding and gateway, restart any that crash; "
         "Ctrl-C stops them",

@@ -12,6 +12,17 @@ from support import client_config, free_port, router_config
 from common.keys import Keys
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels() -> None:
+    """Every numba kernel compiled into numba's on-disk cache before the first test (`make install`'s
+    `tbsnav kernels` has done it, so this only loads them, a second or two; a bare pytest on a fresh
+    checkout compiles them here). So no test, and no service process a test starts, compiles in its
+    middle, and a test that times something never times a compile."""
+    from services.pipeline.kernels import warm
+
+    warm()
+
+
 @pytest.fixture(scope="session")
 def router_endpoint() -> Iterator[str]:
     """A Zenoh router in this process on a free loopback port, for the whole test session."""

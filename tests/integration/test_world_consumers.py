@@ -71,6 +71,7 @@ def put(session: zenoh.Session, key: str, message: messages.Message) -> None:
 
 
 def wait_for_seq(service, seq: int) -> None:
+    """The world ``seq`` is the service's latest; its ``on_new_world`` (a preparation) may still run."""
     wait_until(
         lambda: service.latest.world is not None and service.latest.world.seq == seq,
         what=f"world {seq} taken",
@@ -220,10 +221,14 @@ def test_planning_prepares_a_world_on_arrival_and_drops_work_past_its_deadline(s
     client = Node(session_factory(), keys, declaration=PLANNING_CLIENT)
     with serving(planning_service(session_factory(), keys)) as service:
         put(bus, keys.world, GOOD)
-        wait_for_seq(service, 1)
-        # Prepared when it arrived: a command's path costs compute no distance field.
+        # Prepared when it arrived, before any command: every object's distance field. (The world is
+        # set before its preparation ends, so waiting for its seq alone read a count still growing.)
+        wait_until(
+            lambda: service.planner.fields.computed == len(GOOD.objects),
+            what="world 1 prepared: every object's distance field",
+        )
         computed = service.planner.fields.computed
-        assert computed == len(GOOD.objects)
+        # A command's path costs compute no distance field.
         query = PathCostQuery(goals=("14", "15", "16"))
         live = query_to_message(
             query,

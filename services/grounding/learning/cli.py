@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -10,6 +11,7 @@ from typing import TYPE_CHECKING
 
 from common.errors import UserError
 from common.scene import default_scene, load_scene
+from common.tolerance import WEIGHTS_ABS, WEIGHTS_REL, differences
 from services.grounding.features import FEATURE_SETS
 from services.grounding.learning.dataset import DATA_FILE, SPLITS, load_examples
 from services.grounding.learning.training import accuracy_with_reference, evaluate, train_weights
@@ -93,6 +95,14 @@ def _score_table(feature_set: str, weights_text: str, examples: Sequence, report
     return lines
 
 
+def _differences(target: Path, text: str) -> list[str]:
+    """How the weights file ``target`` differs from the trained ``text``: numbers beyond the weights'
+    tolerance (another CPU's last bits are the same weights), anything else at all."""
+    if not target.is_file():
+        return [f"no file at {target}"]
+    return differences(json.loads(target.read_text(encoding="utf-8")), json.loads(text))
+
+
 def _run_train(args: argparse.Namespace) -> int:
     if args.profile:
         folder = profile_dir(args.profile)
@@ -120,9 +130,12 @@ def _run_train(args: argparse.Namespace) -> int:
         text = weights_to_json(weights, {"data": data.name, "examples": counts})
         target = out / ("relations.json" if args.profile else f"relations-{feature_set}.json")
         if args.check:
-            same = target.is_file() and target.read_text(encoding="utf-8") == text
-            differences += not same
-            print(f"{target}: {'reproduced exactly' if same else 'DIFFERS from the trained weights'}")
+            found = _differences(target, text)
+            differences += bool(found)
+            if found:
+                print(f"{target}: DIFFERS from the trained weights: {'; '.join(found[:5])}")
+            else:
+                print(f"{target}: reproduced (every number within {WEIGHTS_REL:g} relative, {WEIGHTS_ABS:g})")
         else:
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_text(text, encoding="utf-8")
@@ -156,6 +169,8 @@ def register(commands: Commands) -> None:
     train.add_argument("--profile", metavar="NAME", help="train profile NAME from its examples")
     train.add_argument("--feature-set", choices=sorted(FEATURE_SETS), help="train only this feature set")
     train.add_argument(
-        "--check", action="store_true", help="compare with the weights on disk instead of writing"
+        "--check",
+        action="store_true",
+        help=f"compare with the weights on disk instead of writing (equal within {WEIGHTS_REL:g} relative)",
     )
     train.set_defaults(run=_run_train)

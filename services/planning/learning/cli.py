@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 from common.errors import UserError
 from common.scene import Scene, default_scene, default_scene_path, load_scene
+from common.tolerance import WEIGHTS_ABS, WEIGHTS_REL, differences
 from common.world import world_from_scene
 from services.planning.costmap import PlanningConfig
 from services.planning.learning.demonstrations import SPLITS
@@ -71,7 +72,9 @@ def register(commands: Commands) -> None:
     train.add_argument("--terms", nargs="+", choices=TERMS, help="terms to learn (default: all)")
     train.add_argument("--out", type=Path, help="weights file to write (default: the shipped one)")
     train.add_argument(
-        "--check", action="store_true", help="write nothing; exit 1 unless the file is reproduced"
+        "--check",
+        action="store_true",
+        help=f"write nothing; exit 1 unless the file is reproduced (each weight within {WEIGHTS_REL:g})",
     )
     train.add_argument("--figures", type=Path, metavar="DIR", help="also draw the pictures (docs/img)")
     train.add_argument("--table", type=Path, metavar="FILE", help="also write the result table (markdown)")
@@ -193,11 +196,14 @@ def _run_train(args: argparse.Namespace) -> int:
             raise UserError(f"--check: no weights file at {out} to compare with")
         expected = model_to_dict(base)["terms"]
         got = weights_document(model, config, planning)["terms"]
-        differing = [t for t in terms if expected.get(t) != got.get(t)]
-        if differing:
-            print(f"weights of {', '.join(differing)} differ from {out}", file=sys.stderr)
+        # Within the weights' tolerance: another CPU's last bits are the same weights.
+        differing = {t: differences(expected.get(t), got.get(t), where=t) for t in terms}
+        found = [line for lines in differing.values() for line in lines]
+        if found:
+            names = ", ".join(t for t, lines in differing.items() if lines)
+            print(f"weights of {names} differ from {out}: {'; '.join(found[:5])}", file=sys.stderr)
             return 1
-        say(f"reproduced {out} exactly")
+        say(f"reproduced {out} (every weight within {WEIGHTS_REL:g} relative, {WEIGHTS_ABS:g})")
         return 0
     write_weights(out, model, config, planning)
     say(f"wrote {out}")

@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import shapely
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
+from support import REPO
 
 from common.geometry import polygon_area
 from common.scene import SceneObject
 from services.grounding.features import world_geometry
-from services.grounding.footprints import Footprints, compile_kernels
+from services.grounding.footprints import Footprints
 
 pytestmark = pytest.mark.unit
 
@@ -93,6 +98,45 @@ def test_rows_are_computed_once_per_reference() -> None:
     assert footprints.gaps(np.array([3, 1], dtype=np.intp)).tolist() == first.tolist()
 
 
-def test_compile_kernels_runs_both_kernels() -> None:
-    """The service's warm-up before its liveliness token: it returns how long it took."""
-    assert compile_kernels() >= 0.0
+FRESH_PROCESS = """
+import json
+from numba.core.registry import CPUDispatcher
+from common.scene import default_scene
+from common.tbs import parse
+from common.world import world_from_scene
+from services.grounding import footprints
+from services.grounding.inference import GroundingSettings, ground
+
+def compiled():
+    return {n: len(k.signatures) for n, k in vars(footprints).items() if isinstance(k, CPUDispatcher)}
+
+untouched = compiled()
+seconds = footprints.compile_kernels()
+warmed = compiled()
+scene = default_scene()
+world = world_from_scene(scene)
+for text in ("navigate to the car behind the grass", "go near the building away from the hydrant"):
+    ground(parse(text), world, scene.robot, settings=GroundingSettings(path_cost=False))
+print(json.dumps({"seconds": seconds, "untouched": untouched, "warmed": warmed, "after": compiled()}))
+"""
+
+
+def test_after_compile_kernels_grounding_a_command_compiles_no_kernel() -> None:
+    """The service's warm-up before its liveliness token compiles (or loads) every kernel a command uses,
+    in the array flavours a command passes: in a fresh process (nothing else has called a kernel),
+    grounding the default scene afterwards compiles nothing more."""
+    result = subprocess.run(
+        [sys.executable, "-c", FRESH_PROCESS],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=300,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["seconds"] > 0.0
+    assert not any(report["untouched"].values())
+    for name in ("_envelope_gaps", "_centre_distances", "offsets", "polar", "accumulate", "relative_gaps"):
+        assert report["warmed"][name] >= 1, f"{name} was not compiled by compile_kernels"
+    assert report["after"] == report["warmed"], "a command compiled a kernel compile_kernels had not"

@@ -40,6 +40,10 @@ def large() -> tuple[World, object]:
     return world_from_scene(scene), scene.robot
 
 
+FIELD_TOLERANCE_M = 1e-9
+"""A nanometre: last-bit differences of distances of at most tens of metres are about 1e-14 m, and the
+planner's cells are 0.1 m or more."""
+
 polygons = st.lists(
     st.tuples(st.floats(-3, 13, allow_nan=False), st.floats(-3, 13, allow_nan=False)), min_size=3, max_size=9
 ).filter(lambda p: len(convex_envelope(p)) >= 3)
@@ -47,14 +51,18 @@ polygons = st.lists(
 
 @settings(max_examples=60, deadline=None)
 @given(polygon=polygons, resolution=st.sampled_from([0.1, 0.25, 0.5, 1.0, 0.37]))
-def test_the_compiled_field_is_the_reference_to_the_bit(polygon, resolution):
+def test_the_compiled_field_is_the_reference_within_a_nanometre(polygon, resolution):
+    """numba's machine code against numpy, so within FIELD_TOLERANCE_M, not to the bit: LLVM may order or
+    fuse the same arithmetic otherwise on another CPU."""
     grid = grid_for_bounds((0.0, 0.0, 10.0, 10.0), resolution)
     reference = distance_field_reference(grid, polygon)
-    assert np.array_equal(distance_field(grid, polygon), reference)
+    compiled = distance_field(grid, polygon)
+    np.testing.assert_allclose(compiled, reference, rtol=0, atol=FIELD_TOLERANCE_M)
     xs, ys = grid.centres()
     points = np.stack([xs.ravel(), ys.ravel()], axis=1)
     owners = np.zeros(len(points), dtype=np.intp)
-    assert np.array_equal(hull_distances([convex_envelope(polygon)], owners, points), reference.ravel())
+    hull = hull_distances([convex_envelope(polygon)], owners, points)
+    np.testing.assert_allclose(hull, reference.ravel(), rtol=0, atol=FIELD_TOLERANCE_M)
 
 
 def test_windows_hold_every_cell_within_reach_and_only_those_are_computed(large):

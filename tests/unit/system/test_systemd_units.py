@@ -59,3 +59,15 @@ def test_the_unit_s_command_line_is_tbsnav_up_of_that_host(host, flags):
     for flag in flags.split()[::2]:
         assert flag in ENV.read_text(), flag
     assert unit()["Service"]["KillSignal"] == "SIGTERM" and unit()["Service"]["Restart"] == "always"
+
+
+def test_the_kernels_are_compiled_before_tbsnav_up_into_a_folder_the_unit_may_write():
+    """ExecStartPre warms numba's cache where the services will look (NUMBA_CACHE_DIR, the same
+    environment), and that folder is one of the unit's writable paths (/opt/tbsnav is read-only to it)."""
+    service = unit()["Service"]
+    words = shlex.split(service["ExecStartPre"])
+    assert words[0] == "/opt/tbsnav/.venv/bin/tbsnav" and words[1:] == ["kernels"]
+    assert build("kernels").parse_args(words[1:]).run is not None
+    cache = environment("")["NUMBA_CACHE_DIR"]
+    assert any(cache.startswith(path + "/") for path in service["ReadWritePaths"].split()), cache
+    assert int(service["TimeoutStartSec"]) >= 120  # a first compile takes about a minute on two cores

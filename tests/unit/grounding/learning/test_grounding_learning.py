@@ -1,15 +1,24 @@
-"""Learning w_R: the gradient, the L1 proximal step, determinism, the shipped weights reproduced exactly."""
+"""Learning w_R: the gradient, the L1 proximal step, determinism, the shipped weights reproduced (within
+the weights' tolerance, the same answers)."""
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from common.scene import default_scene
+from common.tbs import parse
+from common.tolerance import WEIGHTS_ABS, WEIGHTS_REL, differences
+from common.world import world_from_scene
 from services.cli import main
 from services.grounding.features import FEATURE_SETS
-from services.grounding.inference import GroundingSettings
+from services.grounding.inference import GroundingSettings, ground
+from services.grounding.learning.cli import _differences as check_differences
 from services.grounding.learning.dataset import DATA_FILE, load_examples
 from services.grounding.learning.training import (
     TrainingSettings,
@@ -20,9 +29,33 @@ from services.grounding.learning.training import (
     evaluate,
     fit_relation,
 )
-from services.grounding.relations import LEARNED_RELATIONS, RelationWeights, shipped_weights_path
+from services.grounding.relations import (
+    DEFAULT_FEATURE_SET,
+    LEARNED_RELATIONS,
+    RelationWeights,
+    load_weights,
+    shipped_weights,
+    shipped_weights_path,
+)
+from services.pipeline.evaluate import evaluate_cases, load_judged_set
 
 pytestmark = pytest.mark.unit
+
+NO_PATH_COST = GroundingSettings(path_cost=False)
+
+
+def _table_i() -> list[tuple[str, set[str], str]]:
+    """The paper's Table I, as its own test module lists it (a folder up, so not on this one's path)."""
+    spec = importlib.util.spec_from_file_location(
+        "table_i_commands", Path(__file__).parents[1] / "test_grounding_table1.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.TABLE_I
+
+
+TABLE_I = _table_i()
 
 
 @pytest.fixture(scope="module")
@@ -88,14 +121,77 @@ def test_learned_relations_beat_ignoring_them_on_held_out_examples(examples) -> 
         assert trained[relation].log_loss < blind[relation].log_loss, relation
 
 
-def test_training_reproduces_the_shipped_weights_exactly(tmp_path, capsys) -> None:
-    """`tbsnav train relations --out DIR` writes byte-for-byte the shipped files; --check agrees."""
+def answers(weights: RelationWeights) -> dict[str, str | None]:
+    """The goal grounded for every judged held-out case and every command of the paper's Table I."""
+    cases = {o.case.id: o.goal for o in evaluate_cases(load_judged_set(), NO_PATH_COST, weights)}
+    scene = default_scene()
+    world = world_from_scene(scene)
+    for text, _, _ in TABLE_I:
+        result = ground(parse(text), world, scene.robot, settings=NO_PATH_COST, weights=weights)
+        cases[text] = result.goal.id
+    return cases
+
+
+def moved_by_the_tolerance(weights: RelationWeights, seed: int) -> RelationWeights:
+    """Every learned number moved by the whole tolerance, up or down at random: as far as another machine's
+    training may land from the shipped file and still be called the same weights."""
+    rng = np.random.default_rng(seed)
+
+    def moved(values):
+        values = np.asarray(values, dtype=float)
+        step = np.maximum(np.abs(values) * WEIGHTS_REL, WEIGHTS_ABS)
+        return tuple((values + rng.choice([-1.0, 1.0], size=values.shape) * step).tolist())
+
+    return dataclasses.replace(
+        weights,
+        vectors={name: moved(v) for name, v in weights.vectors.items()},
+        calibration=None
+        if weights.calibration is None
+        else {n: moved(v) for n, v in weights.calibration.items()},
+        sharpness=None if weights.sharpness is None else moved([weights.sharpness])[0],
+        acceptability=None
+        if weights.acceptability is None
+        else {n: moved(v) for n, v in weights.acceptability.items()},
+    )
+
+
+def test_training_reproduces_the_shipped_weights_within_the_tolerance(tmp_path, capsys) -> None:
+    """`tbsnav train relations --out DIR` writes the shipped files up to the weights' tolerance (another
+    CPU or BLAS differs in the last bits, never in an answer), and the retrained weights answer every
+    judged case and Table I as the shipped ones do."""
     assert main(["train", "relations", "--out", str(tmp_path)]) == 0
     for feature_set in FEATURE_SETS:
-        shipped = shipped_weights_path(feature_set)
-        assert (tmp_path / shipped.name).read_bytes() == shipped.read_bytes(), feature_set
+        shipped = json.loads(shipped_weights_path(feature_set).read_text(encoding="utf-8"))
+        trained = json.loads((tmp_path / shipped_weights_path(feature_set).name).read_text(encoding="utf-8"))
+        assert differences(shipped, trained) == [], feature_set
     out = capsys.readouterr().out
     assert "[paper] left:" in out and "iterations" in out  # progress
     assert "held-out" in out and "acc|ref" in out  # the table
-    assert main(["train", "relations", "--check"]) == 0
-    assert "reproduced exactly" in capsys.readouterr().out
+    retrained = load_weights(tmp_path / shipped_weights_path(DEFAULT_FEATURE_SET).name)
+    assert answers(retrained) == answers(shipped_weights())
+
+
+def test_weights_moved_by_the_tolerance_give_every_answer_unchanged() -> None:
+    """Why 1e-6 is the tolerance: weights that far from the shipped ones are the same model to every
+    judged command and to Table I."""
+    shipped = shipped_weights()
+    expected = answers(shipped)
+    assert len(expected) >= 70
+    for seed in (1, 2):
+        assert answers(moved_by_the_tolerance(shipped, seed)) == expected, seed
+
+
+def test_check_compares_with_the_tolerance_and_names_a_weight_beyond_it(tmp_path, capsys) -> None:
+    """`--check` passes on the shipped file (one feature set trained again: the comparison is the same for
+    each), and a number moved by 1e-4 of itself is a difference that names it."""
+    assert main(["train", "relations", "--feature-set", "paper", "--check"]) == 0
+    assert "reproduced (every number within 1e-06 relative" in capsys.readouterr().out
+    shipped = shipped_weights_path("paper")
+    text = shipped.read_text(encoding="utf-8")
+    document = json.loads(text)
+    document["relations"]["left"][0] *= 1 + 1e-4
+    document["relations"]["right"][1] *= 1 + 1e-8  # within the tolerance: the same weight
+    (tmp_path / shipped.name).write_text(json.dumps(document), encoding="utf-8")
+    found = check_differences(tmp_path / shipped.name, text)
+    assert len(found) == 1 and found[0].startswith("relations.left[0]: ")
+    assert check_differences(tmp_path / "absent.json", text) == [f"no file at {tmp_path / 'absent.json'}"]

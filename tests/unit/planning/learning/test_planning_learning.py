@@ -1,4 +1,5 @@
-"""The learned terms: the shipped weights reproduced exactly; each term imitating held-out demonstrations."""
+"""The learned terms: the shipped weights reproduced (within the weights' tolerance); each term imitating
+held-out demonstrations."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 import shapely
 
+from common.tolerance import differences
 from common.world import world_from_scene
 from services.planning.costmap import is_obstacle
 from services.planning.features import view_frame
@@ -37,13 +39,15 @@ def held_out(demos, term):
     return [d for d in demos if d.term == term and d.split == "heldout"]
 
 
-def test_training_reproduces_the_shipped_weights_exactly(demos):
+def test_training_reproduces_the_shipped_weights_within_the_tolerance(demos):
+    """Each weight within WEIGHTS_REL (1e-6) of the shipped one: another CPU's last bits, carried through
+    the IOC's iterations, are the same weights (common/tolerance.py says why that much)."""
     model, reports = train_modes(demos, evaluate=False)
     assert reports == []
     shipped = json.loads(default_weights_path().read_text(encoding="utf-8"))
     trained = weights_document(model, TrainingConfig(), Planner().config)
-    assert trained["terms"] == shipped["terms"]
-    assert trained["training"] == shipped["training"]
+    assert differences(shipped["terms"], trained["terms"]) == []
+    assert differences(shipped["training"], trained["training"]) == []
 
 
 @pytest.mark.parametrize("term", TERMS)

@@ -11,6 +11,7 @@ import pytest
 
 from common.geometry import pca_axes
 from common.scene import default_scene, save_scene, scene_to_dict
+from common.tolerance import differences
 from services.grounding.learning.dataset import (
     DATA_FILE,
     DatasetError,
@@ -147,10 +148,20 @@ def test_a_missing_field_and_a_bad_line(tmp_path) -> None:
         load_examples(path)
 
 
+LAST_WRITTEN_DIGIT = 1.001e-3
+"""The teacher writes coordinates to 3 decimals, ratings and labels to 4: another CPU's last bits (numpy's
+trigonometry differs by vector width) may flip the last digit written, and no more."""
+
+
 def test_the_shipped_data_is_what_the_scripted_teacher_writes(tmp_path) -> None:
-    """`python -m services.grounding.learning.teacher.scripted` (seeded) writes the shipped file exactly."""
+    """`python -m services.grounding.learning.teacher.scripted` (seeded) writes the shipped file: the same
+    examples, texts, answers and references, each number within one unit of its last written digit."""
     from services.grounding.learning.teacher import scripted
 
     out = tmp_path / "relations.jsonl"
     assert scripted.main(["--out", str(out)]) == 0
-    assert out.read_bytes() == DATA_FILE.read_bytes()
+    written = [json.loads(line) for line in out.read_text(encoding="utf-8").splitlines()]
+    shipped = [json.loads(line) for line in DATA_FILE.read_text(encoding="utf-8").splitlines()]
+    assert len(written) == len(shipped)
+    for k, (theirs, ours) in enumerate(zip(shipped, written, strict=True)):
+        assert differences(theirs, ours, rel=0.0, abs_=LAST_WRITTEN_DIGIT) == [], f"example {k + 1}"

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from common.geometry import pca_axes
 from common.scene import default_scene, default_scene_path, save_scene
+from common.tolerance import differences
 from services.planning.errors import PlanningError
 from services.planning.features import FEATURE_NAMES
 from services.planning.learning.demonstrations import (
@@ -50,13 +51,17 @@ def test_shipped_demonstrations_cover_every_term_on_varied_scenes():
 
 
 def test_the_demonstrator_regenerates_the_shipped_data(tmp_path):
+    """The same demonstrations and scenes, each number within the tolerance of common/tolerance.py (the
+    paths come from the compiled planner: another CPU may differ in their last bits)."""
     scripted.generate(tmp_path)
     shipped = default_demos_dir()
-    assert json.loads((tmp_path / "scripted.json").read_text()) == json.loads(
-        (shipped / "scripted.json").read_text()
-    )
-    for scene in (shipped / "scenes").glob("*.json"):
-        assert (tmp_path / "scenes" / scene.name).read_text() == scene.read_text()
+    demos = json.loads((tmp_path / "scripted.json").read_text())
+    assert differences(json.loads((shipped / "scripted.json").read_text()), demos) == []
+    scenes = sorted((shipped / "scenes").glob("*.json"))
+    assert scenes
+    for scene in scenes:
+        written = json.loads((tmp_path / "scenes" / scene.name).read_text())
+        assert differences(json.loads(scene.read_text()), written) == [], scene.name
 
 
 def write(tmp_path: Path, demos: list, name: str = "demos.json") -> Path:

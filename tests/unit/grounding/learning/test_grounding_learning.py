@@ -13,7 +13,7 @@ import pytest
 
 from common.scene import default_scene
 from common.tbs import parse
-from common.tolerance import WEIGHTS_ABS, WEIGHTS_REL, differences
+from common.tolerance import WEIGHTS_ABS, WEIGHTS_REL
 from common.world import world_from_scene
 from services.cli import main
 from services.grounding.features import FEATURE_SETS
@@ -161,9 +161,9 @@ def test_training_reproduces_the_shipped_weights_within_the_tolerance(tmp_path, 
     judged case and Table I as the shipped ones do."""
     assert main(["train", "relations", "--out", str(tmp_path)]) == 0
     for feature_set in FEATURE_SETS:
-        shipped = json.loads(shipped_weights_path(feature_set).read_text(encoding="utf-8"))
-        trained = json.loads((tmp_path / shipped_weights_path(feature_set).name).read_text(encoding="utf-8"))
-        assert differences(shipped, trained) == [], feature_set
+        # The comparison `--check` makes, on the files this training wrote.
+        trained = (tmp_path / shipped_weights_path(feature_set).name).read_text(encoding="utf-8")
+        assert check_differences(shipped_weights_path(feature_set), trained) == [], feature_set
     out = capsys.readouterr().out
     assert "[paper] left:" in out and "iterations" in out  # progress
     assert "held-out" in out and "acc|ref" in out  # the table
@@ -181,17 +181,33 @@ def test_weights_moved_by_the_tolerance_give_every_answer_unchanged() -> None:
         assert answers(moved_by_the_tolerance(shipped, seed)) == expected, seed
 
 
-def test_check_compares_with_the_tolerance_and_names_a_weight_beyond_it(tmp_path, capsys) -> None:
-    """`--check` passes on the shipped file (one feature set trained again: the comparison is the same for
-    each), and a number moved by 1e-4 of itself is a difference that names it."""
-    assert main(["train", "relations", "--feature-set", "paper", "--check"]) == 0
+def test_check_compares_with_the_tolerance_and_names_a_weight_beyond_it(examples, tmp_path, capsys) -> None:
+    """`--check` retrains and passes on the file it wrote; a number moved by 1e-8 of itself is the same
+    weight, one moved by 1e-4 (of itself, or at least 1e-4) fails naming it. (On three examples per relation and split: the comparison,
+    not the fit, is under test; the shipped files' reproduction is the test above.)"""
+    lines = DATA_FILE.read_text(encoding="utf-8").splitlines()
+    taken: dict[tuple[str, str], int] = {}
+    small = []
+    for line, example in zip(lines, examples, strict=True):
+        key = (example.relation, example.split)
+        if taken.get(key, 0) < 3:
+            taken[key] = taken.get(key, 0) + 1
+            small.append(line)
+    data = tmp_path / "small.jsonl"
+    data.write_text("\n".join(small) + "\n", encoding="utf-8")
+    argv = ["train", "relations", "--feature-set", "paper", "--data", str(data), "--out", str(tmp_path)]
+    assert main(argv) == 0
+    assert main([*argv, "--check"]) == 0
     assert "reproduced (every number within 1e-06 relative" in capsys.readouterr().out
-    shipped = shipped_weights_path("paper")
-    text = shipped.read_text(encoding="utf-8")
-    document = json.loads(text)
-    document["relations"]["left"][0] *= 1 + 1e-4
+    written = tmp_path / "relations-paper.json"
+    document = json.loads(written.read_text(encoding="utf-8"))
     document["relations"]["right"][1] *= 1 + 1e-8  # within the tolerance: the same weight
-    (tmp_path / shipped.name).write_text(json.dumps(document), encoding="utf-8")
-    found = check_differences(tmp_path / shipped.name, text)
-    assert len(found) == 1 and found[0].startswith("relations.left[0]: ")
-    assert check_differences(tmp_path / "absent.json", text) == [f"no file at {tmp_path / 'absent.json'}"]
+    written.write_text(json.dumps(document), encoding="utf-8")
+    assert main([*argv, "--check"]) == 0
+    document["relations"]["left"][0] += 1e-4 * max(1.0, abs(document["relations"]["left"][0]))
+    written.write_text(json.dumps(document), encoding="utf-8")
+    capsys.readouterr()
+    assert main([*argv, "--check"]) == 1
+    out = capsys.readouterr().out
+    assert f"{written}: DIFFERS from the trained weights: relations.left[0]: " in out
+    assert check_differences(tmp_path / "absent.json", "{}") == [f"no file at {tmp_path / 'absent.json'}"]

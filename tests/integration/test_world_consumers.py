@@ -60,9 +60,10 @@ FAULTS = ["self-intersecting", "huge coordinate", "far outside", "too many objec
 
 
 def put(session: zenoh.Session, key: str, message: messages.Message) -> None:
-    """Publish as another service would, once a subscriber is known to match (so nothing is lost);
-    unvalidated, so that a faulty sender can be played."""
-    publisher = session.declare_publisher(key)
+    """Publish as another service would, once a subscriber is known to match, and blocking rather than
+    dropping when the link's queue is full (a 10,001-object world is megabytes: dropped under load, its
+    refusal never came), so nothing is lost; unvalidated, so that a faulty sender can be played."""
+    publisher = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
     try:
         wait_until(lambda: publisher.matching_status.matching, what=f"a subscriber of {key}")
         publisher.put(codec.encode(message, validate=False))

@@ -141,6 +141,11 @@ class Service(Node):
         """Add the service's own command-line flags; none by default."""
 
     @classmethod
+    def check_installed(cls) -> None:
+        """Raise ``ValueError`` naming what to install when the service cannot run on this machine (an
+        optional extra missing); checked after the flags, so ``--help`` and a wrong flag need nothing."""
+
+    @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:
         """Build the service from parsed flags; override when :meth:`add_arguments` adds any."""
         return cls(session, keys)
@@ -295,6 +300,13 @@ class Service(Node):
             self._enqueue(work, self.keys.alive(service))
 
         self.listen_liveliness(on_change)
+
+    def hand_on(self, run: Callable[[], None], what: str, received: str) -> None:
+        """Queue work from outside the bus (a ROS callback, another thread) to run on the worker, in order.
+
+        ``what`` and ``received`` (where it came from) name it if the queue is full.
+        """
+        self._enqueue(_Work(run, what), received)
 
     def every(self, period_s: float, action: Callable[[], None]) -> None:
         """Run ``action`` on the worker every ``period_s`` seconds."""

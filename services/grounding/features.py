@@ -24,6 +24,7 @@ from services.grounding.footprints import (
     polar,
     relative_gaps,
 )
+from services.grounding.options import FEATURE_SETS
 
 __all__ = [
     "FEATURE_SETS",
@@ -337,9 +338,18 @@ class PairGeometry:
 
 
 def _reference_axes(
-    geometry: WorldGeometry, references: NDArray[np.intp], building: NDArray[np.bool_], robot: Pose
+    geometry: WorldGeometry,
+    references: NDArray[np.intp],
+    building: NDArray[np.bool_],
+    robot: Pose,
+    facing: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     view = geometry.centres[references] - robot.xy
+    if facing is not None:
+        # A reference whose front the world shows (a door): the axis runs from that side through it,
+        # as if the viewer stood there; NaN rows keep the robot's view.
+        known = np.isfinite(facing[:, 0])
+        view = np.where(known[:, None], geometry.centres[references] - np.nan_to_num(facing), view)
     norms = np.hypot(view[:, 0], view[:, 1])
     heading = np.array([np.cos(robot.yaw), np.sin(robot.yaw)])
     # A reference under the robot has no viewing direction: the robot's heading stands in.
@@ -366,6 +376,8 @@ def pair_geometry(
     building: NDArray[np.bool_],
     robot: Pose,
     candidates: NDArray[np.float64] | None = None,
+    *,
+    facing: NDArray[np.float64] | None = None,
 ) -> PairGeometry:
     """The primitives of Sec. V-B for references × all objects, from the robot's position.
 
@@ -373,10 +385,12 @@ def pair_geometry(
     building: its nearest PCA axis replaces the robot→reference axis and the
     paper's distance is to its nearest vertex. ``candidates`` weighs the
     objects ``context_gap`` compares with (see :class:`PairGeometry`).
+    ``facing[r]``, where finite, is a point on the side that is the
+    reference's front (its door): the axis runs from there, not from the robot.
     """
     references = np.asarray(references, dtype=np.intp)
     building = np.asarray(building, dtype=bool)
-    axes = _reference_axes(geometry, references, building, robot)
+    axes = _reference_axes(geometry, references, building, robot, facing)
     return PairGeometry(geometry, references, building, axes, candidates)
 
 
@@ -403,29 +417,6 @@ _FEATURES: dict[str, Callable[[PairGeometry], NDArray[np.float64]]] = {
     "cos2_shape": lambda p: p.cos2_shape,
     "sin2_shape": lambda p: p.sin2_shape,
 }
-
-FEATURE_SETS: dict[str, tuple[str, ...]] = {
-    "paper": ("distance", "sin", "cos"),
-    "extended": ("distance", "sin", "cos", "edge_distance", "log_edge_distance", "sin_extent", "cos_extent"),
-    "relative": (
-        "sin",
-        "cos",
-        "sin_shape",
-        "cos_shape",
-        "size_gap",
-        "log_size_gap",
-        "context_gap",
-        "log_context_gap",
-        "far_gap",
-        "cos2",
-        "sin2",
-        "cos2_shape",
-        "sin2_shape",
-    ),
-}
-"""Named feature sets: ``paper`` is Sec. V-B's; ``extended`` adds footprint distances and façade angles;
-``relative`` has no length in metres at all (gaps to the footprint in units of the objects' sizes and of
-the candidates' spread, angles to the view or façade axis), so that it grounds alike at any scale."""
 
 
 def feature_matrix(pairs: PairGeometry, names: Sequence[str]) -> NDArray[np.float64]:

@@ -68,6 +68,31 @@ def test_no_help_cites_the_design_page_or_a_contract_number(capsys):
         assert not CONTRACT_WORDS.search(page), f"tbsnav {name} --help cites {CONTRACT_WORDS.search(page)[0]}"
 
 
+PAPER_WORDS = re.compile(
+    r"Algorithms? \d|\bAlg\.|\bSec\. [IVX]|\bEq\. \d|\bIOC\b|\boracle\b|usual flags|out of the joint"
+    r"|Fig\. \d",
+    re.I,
+)
+"""The paper's terms and numbers, which help leaves to the docs: help says what a flag does for the user."""
+
+
+def test_no_help_speaks_the_papers_terms(capsys):
+    pages = {" ".join(line): help_text(capsys, *line) for line in command_lines()}
+    pages["tbsnav"] = help_text(capsys)
+    found = {name: PAPER_WORDS.findall(page) for name, page in pages.items()}
+    assert not {name: words for name, words in found.items() if words}
+
+
+def test_the_list_says_truthfully_what_up_starts(capsys):
+    from common.system import load_system
+
+    line = " ".join(help_text(capsys).split())
+    (up,) = re.findall(r" up (start .*?) Ctrl-C stops them", line)
+    for service in load_system().services:
+        assert service.name in up, f"tbsnav --help: up does not say it starts {service.name}"
+    assert "executive" in up and "recorder" in up.partition("when asked")[2]
+
+
 def test_defaults_in_help_are_the_real_ones(capsys):
     def words(*argv: str) -> str:
         return " ".join(help_text(capsys, *argv).split())
@@ -98,3 +123,49 @@ def test_only_a_service_that_asks_at_start_has_a_start_timeout(capsys):
         main(["record", "--start-timeout", "5"])
     assert refused.value.code == 2
     assert "unrecognized arguments: --start-timeout 5" in capsys.readouterr().err
+
+
+HEAVY = ("numpy", "numba", "shapely", "zenoh", "scipy")
+"""What a parser must not load: help and a wrong flag answer at once (the speed is measured in bench/)."""
+
+LIGHT_PARSERS = [
+    ("parse",),
+    ("ground",),
+    ("plan",),
+    ("search",),
+    ("chat",),
+    ("console",),
+    ("foxglove",),
+    ("replay",),
+    ("deploy",),
+    ("deploy", "share"),
+    ("recording", "info"),
+]
+"""The subcommands whose parsers load none of :data:`HEAVY` (the others still do; see docs/testing.md)."""
+
+_LOADED = """
+import sys
+from services.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit:
+    pass
+print(" ".join(name for name in {heavy!r} if name in sys.modules))
+"""
+
+
+@pytest.mark.parametrize("line", LIGHT_PARSERS, ids=" ".join)
+@pytest.mark.parametrize("ending", [["--help"], ["--no-such-flag"]], ids=["help", "bad flag"])
+def test_help_and_a_wrong_flag_load_nothing_heavy(line, ending):
+    import subprocess
+    import sys
+
+    from support import REPO
+
+    code = _LOADED.format(heavy=HEAVY)
+    result = subprocess.run(
+        [sys.executable, "-c", code, *line, *ending], cwd=REPO, capture_output=True, text=True, check=False
+    )
+    loaded = result.stdout.strip().splitlines()[-1] if result.stdout.strip() else ""
+    assert not set(loaded.split()) & set(HEAVY), f"tbsnav {' '.join(line)} {ending[0]} loads {loaded}"
+    assert ending == ["--help"] or "error:" in result.stderr.splitlines()[-1]

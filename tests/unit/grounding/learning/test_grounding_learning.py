@@ -156,10 +156,10 @@ def moved_by_the_tolerance(weights: RelationWeights, seed: int) -> RelationWeigh
 
 
 def test_training_reproduces_the_shipped_weights_within_the_tolerance(tmp_path, capsys) -> None:
-    """`tbsnav train relations --out DIR` writes the shipped files up to the weights' tolerance (another
+    """`tbsnav train relations -o DIR` writes the shipped files up to the weights' tolerance (another
     CPU or BLAS differs in the last bits, never in an answer), and the retrained weights answer every
     judged case and Table I as the shipped ones do."""
-    assert main(["train", "relations", "--out", str(tmp_path)]) == 0
+    assert main(["train", "relations", "-o", str(tmp_path)]) == 0
     for feature_set in FEATURE_SETS:
         # The comparison `--check` makes, on the files this training wrote.
         trained = (tmp_path / shipped_weights_path(feature_set).name).read_text(encoding="utf-8")
@@ -183,8 +183,9 @@ def test_weights_moved_by_the_tolerance_give_every_answer_unchanged() -> None:
 
 def test_check_compares_with_the_tolerance_and_names_a_weight_beyond_it(examples, tmp_path, capsys) -> None:
     """`--check` retrains and passes on the file it wrote; a number moved by 1e-8 of itself is the same
-    weight, one moved by 1e-4 (of itself, or at least 1e-4) fails naming it. (On three examples per relation and split: the comparison,
-    not the fit, is under test; the shipped files' reproduction is the test above.)"""
+    weight, one moved by 1e-4 (of itself, or at least 1e-4) fails naming it. (On three examples per
+    relation and split: the comparison, not the fit, is under test; the shipped files' reproduction is
+    the test above.)"""
     lines = DATA_FILE.read_text(encoding="utf-8").splitlines()
     taken: dict[tuple[str, str], int] = {}
     small = []
@@ -195,7 +196,7 @@ def test_check_compares_with_the_tolerance_and_names_a_weight_beyond_it(examples
             small.append(line)
     data = tmp_path / "small.jsonl"
     data.write_text("\n".join(small) + "\n", encoding="utf-8")
-    argv = ["train", "relations", "--feature-set", "paper", "--data", str(data), "--out", str(tmp_path)]
+    argv = ["train", "relations", "--feature-set", "paper", "--data", str(data), "-o", str(tmp_path)]
     assert main(argv) == 0
     assert main([*argv, "--check"]) == 0
     assert "reproduced (every number within 1e-06 relative" in capsys.readouterr().out

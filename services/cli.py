@@ -83,6 +83,10 @@ COMMANDS: dict[str, Entry] = {
         "reproduce shipped weights from the data in the repo",
         ("services.grounding.learning.cli", "services.planning.learning.cli"),
     ),
+    "kernels": Entry(
+        "compile grounding's and planning's numba kernels ahead of need, into the cache every service loads",
+        ("services.pipeline.kernels",),
+    ),
     "up": Entry(
         "start the router and the services, restart any that crash; Ctrl-C stops them",
         ("services.system.supervisor",),

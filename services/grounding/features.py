@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 
 from common.geometry import facade_axes, nearest_principal_axes
 from common.scene import Pose, SceneObject
+from services.grounding.defaults import FEATURE_SETS
 from services.grounding.footprints import (
     COS,
     COS2,
@@ -24,7 +25,6 @@ from services.grounding.footprints import (
     polar,
     relative_gaps,
 )
-from services.grounding.options import FEATURE_SETS
 
 __all__ = [
     "FEATURE_SETS",

@@ -33,10 +33,10 @@ from common.tbs.ast import (
 )
 from common.world import World, pose_record
 from services.grounding.between import between_acceptance, reference_pairs
+from services.grounding.defaults import COMPOSITIONS, DEFAULT_ALPHA
 from services.grounding.facades import FACADE_RELATIONS, door_sides
 from services.grounding.features import WorldGeometry, pair_geometry, world_geometry
 from services.grounding.labels import BUILDING, LabelPosteriors, label_posteriors
-from services.grounding.options import COMPOSITIONS, DEFAULT_ALPHA
 from services.grounding.proximity import PROJECTIVE, nearest_on_side
 from services.grounding.relations import (
     RelationWeights,

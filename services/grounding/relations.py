@@ -14,8 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.errors import UserError
+from services.grounding.defaults import DEFAULT_FEATURE_SET
 from services.grounding.features import FEATURE_SETS, PairGeometry, linear_scores
-from services.grounding.options import DEFAULT_FEATURE_SET
 
 __all__ = [
     "DEFAULT_FEATURE_SET",

@@ -17,6 +17,7 @@ from common.geometry import convex_envelope, point_distance
 from common.labels import label_key
 from common.scene import SceneObject
 from common.world import World, is_obstacle
+from services.planning.defaults import DEFAULT_RESOLUTION_M, DEFAULT_ROBOT_RADIUS_M
 from services.planning.errors import NoPathError, PlanningError
 from services.planning.grid import (
     Grid,
@@ -27,7 +28,6 @@ from services.planning.grid import (
     local_field,
     narrowed,
 )
-from services.planning.options import DEFAULT_RESOLUTION_M, DEFAULT_ROBOT_RADIUS_M
 
 __all__ = [
     "AWAY_DISTANCE_M",

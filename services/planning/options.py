@@ -9,17 +9,7 @@ if TYPE_CHECKING:
     from services.planning.planner import Planner
     from services.planning.vantage import ViewConfig
 
-# The defaults the flags offer live here, in a module that loads nothing heavy, so that
-# `tbsnav plan --help` answers at once; the planning core takes them from here.
-
-DEFAULT_RESOLUTION_M = 0.5
-"""Side of a grid cell."""
-
-DEFAULT_ROBOT_RADIUS_M = 0.4
-"""Clearance kept from every obstacle (the robot's radius)."""
-
-DEFAULT_STANDOFF_M = 4.0
-"""How far from the target's outline a vantage pose may stand, unless told otherwise."""
+from services.planning.defaults import DEFAULT_RESOLUTION_M, DEFAULT_ROBOT_RADIUS_M, DEFAULT_STANDOFF_M
 
 __all__ = [
     "add_planner_arguments",

@@ -17,10 +17,10 @@ from common.scene import Pose, SceneObject
 from common.visibility import OutlineSamples, depth_map, in_sight, outline_samples, visible_fractions
 from common.world import World
 from services.planning.costmap import describe, is_obstacle
+from services.planning.defaults import DEFAULT_STANDOFF_M
 from services.planning.errors import NoPathError, PlanningError
 from services.planning.grid import Grid
 from services.planning.modes import terms_for
-from services.planning.options import DEFAULT_STANDOFF_M
 from services.planning.planner import CostField, PlannedPath, Planner, check_route
 
 __all__ = [

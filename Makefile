@@ -24,8 +24,12 @@ $(VENV)/.installed-ros2: $(VENV)/.installed-test
 	$(BIN)/python -m pip install --quiet -e '.[test,ros2]'
 	touch $@
 
+# Every numba kernel compiled once, ahead of need, into the cache every process of this checkout loads
+# (`tbsnav kernels`: about a minute the first time, seconds after), so that no service's first start and
+# no test pays for a compile (docs/running.md#compiled-kernels).
 install: $(VENV)/.installed-test $(VENV)/.installed-signals
-install-ros2: $(VENV)/.installed-ros2 $(VENV)/.installed-signals
+	$(BIN)/tbsnav kernels
+install-ros2: install $(VENV)/.installed-ros2
 
 # What the tests need of the machine, from the distribution when missing: Debian's Chromium, which the
 # console's browser test drives through Playwright (whose own browser download cannot work here);

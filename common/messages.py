@@ -16,13 +16,14 @@ import inspect
 import math
 import numbers
 import sys
+import time
 from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 
 import msgspec
 
 import schemas
-from common.scene import MAX_COORDINATE_M as MAX_SCENE_COORDINATE_M
-from common.scene import MAX_OBJECTS, MAX_YAW_RAD
+from common.limits import MAX_COORDINATE_M as MAX_SCENE_COORDINATE_M
+from common.limits import MAX_OBJECTS, MAX_YAW_RAD
 from common.tbs import ast
 
 __all__ = [
@@ -57,6 +58,7 @@ __all__ = [
     "View",
     "WorldModel",
     "WorldObject",
+    "command_reply",
     "dec_hook",
     "enc_hook",
     "json_schema",
@@ -511,6 +513,8 @@ class PathCostReply(_Stamped, tag=schemas.PATH_COST_REPLY, kw_only=True):
 class Plan(_Stamped, tag=schemas.PLAN, kw_only=True):
     """The planned path of a command (Field D* on the learned cost map).
 
+    ``mode`` and ``path_relation`` (to ``path_landmark``) are the command's
+    route, as its readers need it (a view asks for the cost map of both);
     ``terms`` are the navigation terms whose cost maps were summed;
     ``planner`` names the search; ``replanned`` is true when the plan
     replaces an earlier one of the same command after the world changed.
@@ -533,6 +537,7 @@ class Plan(_Stamped, tag=schemas.PLAN, kw_only=True):
             "changed"
         ),
     ] = False
+    path_relation: ast.Relation | None = None
 
 
 class CostMapRequest(_Stamped, tag=schemas.COST_MAP_REQUEST, kw_only=True):
@@ -625,6 +630,31 @@ class CommandReply(_Stamped, tag=schemas.COMMAND_REPLY, kw_only=True):
             "stamps), total (the gateway's time from request to reply)."
         ),
     ] = {}
+
+
+def command_reply(
+    source: str,
+    status: Literal["ok", "clarify", "error", "timeout"],
+    message: str,
+    *,
+    command_id: str = "",
+    text: str = "",
+    command: ast.Command | None = None,
+    **fields: Any,
+) -> CommandReply:
+    """The one builder of a :class:`CommandReply`: stamped now, from ``source``, with the ``command``'s
+    action and mode (none for a request that never became a command); ``fields`` are the rest."""
+    return CommandReply(
+        stamp_ns=time.time_ns(),
+        source=source,
+        status=status,
+        message=message,
+        command_id=command_id,
+        text=text,
+        action=None if command is None else command.action,
+        mode=None if command is None else command.mode,
+        **fields,
+    )
 
 
 class ServiceError(_Stamped, tag=schemas.SERVICE_ERROR, kw_only=True):

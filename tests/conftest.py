@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
+# Every sender decodes what it sends, in this process and in the services the tests start (production
+# leaves it to the receivers): a message no receiver would accept fails at its sender.
+os.environ["TBSNAV_CHECK_SENT"] = "1"
+
 import uuid
 from collections.abc import Callable, Iterator
 
@@ -9,7 +15,21 @@ import pytest
 import zenoh
 from support import client_config, free_port, router_config
 
+from common import codec
 from common.keys import Keys
+
+codec.CHECK_SENT = True  # in case a plugin imported the codec before this file set the variable
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels() -> None:
+    """Every numba kernel compiled into numba's on-disk cache before the first test (`make install`'s
+    `tbsnav kernels` has done it, so this only loads them, a second or two; a bare pytest on a fresh
+    checkout compiles them here). So no test, and no service process a test starts, compiles in its
+    middle, and a test that times something never times a compile."""
+    from services.pipeline.kernels import warm
+
+    warm()
 
 
 @pytest.fixture(scope="session")

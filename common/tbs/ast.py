@@ -197,7 +197,7 @@ def without_repeats(constraint: Constraint | None) -> Constraint | None:
     return result  # type: ignore[return-value]
 
 
-# --- JSON form (DESIGN.md C3) -------------------------------------------------------------
+# --- JSON form (docs/tbs.md) --------------------------------------------------------------
 
 
 def constraint_to_json(constraint: Constraint | None) -> dict[str, Any] | None:

@@ -101,18 +101,20 @@ class ChatClient(Node):
         except QueryFailed:
             return False
 
-    def send(self, text: str, *, driven: bool = False) -> messages.CommandReply:
+    def send(self, text: str, *, search: bool | None = None) -> messages.CommandReply:
         """Send one line to the gateway and return its reply, or the ``error`` reply made here when the
         gateway did not give one (:meth:`common.bus.Node.send_command`; see :meth:`answered`).
 
         A search waits up to ``search_timeout`` (its answer comes when it
-        ends), and so does every command (``driven``) when perception senses
-        as the robot drives (:meth:`senses`); anything else ``timeout``.
+        ends), and so does every command when perception senses as the robot
+        drives (:meth:`senses`: the robot is in the loop); anything else
+        ``timeout``; ``search`` says which, when the caller knows already.
         """
-        if driven or (not is_search(text) and self.senses()):
-            # With the robot in the loop every command answers when it ends, as a search does.
-            return self.send_command(text, self.client_id, self.search_timeout)
-        return self.send_command(text, self.client_id, self.timeout, search_timeout=self.search_timeout)
+        if search is None and not is_search(text) and self.senses():
+            search = True
+        return self.send_command(
+            text, self.client_id, self.timeout, search_timeout=self.search_timeout, search=search
+        )
 
     def answered(self, reply: messages.CommandReply) -> bool:
         """Whether a reply of :meth:`send` came from the gateway (rather than made here for a failure)."""
@@ -251,10 +253,10 @@ class ChatSession:
             self._scene(line[len("/scene") :].strip())
         elif line.startswith("/"):
             self.output(f"unknown command {line.split()[0]}; /help lists them")
-        elif is_search(line) or self.client.senses():
+        elif is_search(line) or self.client.senses():  # the gateway parses the line as it enters
             self._search(line)
         else:
-            self.output(format_reply(self.client.send(line)))
+            self.output(format_reply(self.client.send(line, search=False)))
         return True
 
     def _search(self, line: str) -> None:
@@ -265,7 +267,7 @@ class ChatSession:
             self._printer.start()
 
         def answer() -> None:
-            reply = self.client.send(line, driven=True)
+            reply = self.client.send(line, search=True)
             with self._lock:
                 self._answered.add(reply.command_id)
                 self._print_meanwhile(format_reply(reply))

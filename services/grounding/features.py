@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 
 from common.geometry import facade_axes, nearest_principal_axes
 from common.scene import Pose, SceneObject
+from services.grounding.defaults import FEATURE_SETS
 from services.grounding.footprints import (
     COS,
     COS2,
@@ -24,7 +25,6 @@ from services.grounding.footprints import (
     polar,
     relative_gaps,
 )
-from services.grounding.options import FEATURE_SETS
 
 __all__ = [
     "FEATURE_SETS",
@@ -151,10 +151,6 @@ def _shape_half_extents(
     along, across = _raw_half_extents(geometry, references, axes)
     floor = SHAPE_FLOOR * np.maximum(along, across)
     return np.maximum(along, floor), np.maximum(across, floor)
-
-
-def _unit(values: NDArray[np.float64], norm: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.divide(values, norm, out=np.zeros_like(values), where=norm > 0)
 
 
 class PairGeometry:

@@ -61,9 +61,10 @@ FAULTS = ["self-intersecting", "huge coordinate", "far outside", "too many objec
 
 
 def put(session: zenoh.Session, key: str, message: messages.Message) -> None:
-    """Publish as another service would, once a subscriber is known to match (so nothing is lost);
-    unvalidated, so that a faulty sender can be played."""
-    publisher = session.declare_publisher(key)
+    """Publish as another service would, once a subscriber is known to match, and blocking rather than
+    dropping when the link's queue is full (a 10,001-object world is megabytes: dropped under load, its
+    refusal never came), so nothing is lost; unvalidated, so that a faulty sender can be played."""
+    publisher = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
     try:
         wait_until(lambda: publisher.matching_status.matching, what=f"a subscriber of {key}")
         publisher.put(codec.encode(message, validate=False))
@@ -72,6 +73,7 @@ def put(session: zenoh.Session, key: str, message: messages.Message) -> None:
 
 
 def wait_for_seq(service, seq: int) -> None:
+    """The world ``seq`` is the service's latest; its ``on_new_world`` (a preparation) may still run."""
     wait_until(
         lambda: service.latest.world is not None and service.latest.world.seq == seq,
         what=f"world {seq} taken",
@@ -221,11 +223,14 @@ def test_planning_prepares_a_world_on_arrival_and_drops_work_past_its_deadline(s
     client = Node(session_factory(), keys, declaration=PLANNING_CLIENT)
     with serving(planning_service(session_factory(), keys)) as service:
         put(bus, keys.world, GOOD)
-        wait_for_seq(service, 1)
-        # Prepared when it arrived (the world is taken before it is prepared, on the service's worker,
-        # so the test waits for the preparation): a command's path costs compute no distance field.
-        wait_until(lambda: service.planner.fields.computed == len(GOOD.objects), what="the world prepared")
+        # Prepared when it arrived, before any command: every object's distance field. (The world is
+        # set before its preparation ends, so waiting for its seq alone read a count still growing.)
+        wait_until(
+            lambda: service.planner.fields.computed == len(GOOD.objects),
+            what="world 1 prepared: every object's distance field",
+        )
         computed = service.planner.fields.computed
+        # A command's path costs compute no distance field.
         query = PathCostQuery(goals=("14", "15", "16"))
         live = query_to_message(
             query,

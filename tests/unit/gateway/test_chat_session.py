@@ -30,7 +30,7 @@ class _Gateway:
     def senses(self) -> bool:
         return False
 
-    def send(self, text: str, *, driven: bool = False) -> messages.CommandReply:
+    def send(self, text: str, *, search: bool | None = None) -> messages.CommandReply:
         assert self.answer.wait(10)
         return messages.CommandReply(
             stamp_ns=1, source="gateway", status="ok", message="found a person", command_id="s1", text=text

@@ -73,7 +73,7 @@ COMMANDS: dict[str, Entry] = {
     ),
     "study": Entry(
         "a user study with people (the paper's Table II): make one, then report the participants' answers",
-        ("services.people.cli",),
+        ("services.views.people.cli",),
     ),
     "demonstrate": Entry(
         "draw a path for a navigation term (typed or clicked), see its score, keep it to learn from",

@@ -127,8 +127,8 @@ def console(args: argparse.Namespace) -> int:
 def _people_settings(args: argparse.Namespace) -> object:
     """The teach and study pages' settings from the flags; a bad scene or study file raises ``UserError``."""
     from common.scene import load_scene
-    from services.people.study import load_study
-    from services.people.web import PeopleSettings
+    from services.views.people.study import load_study
+    from services.views.people.web import PeopleSettings
 
     scenes = tuple(load_scene(path) for path in args.teach_scene or ())
     study = Path(args.study) if args.study else None
@@ -150,9 +150,9 @@ async def _serve_console(
     from common.bus import connect_description
     from common.scene import Scene
     from common.world import pose_from_message
-    from services.people.web import People, PeopleSettings
     from services.views.console import SOURCE, Console, ConsoleSettings
     from services.views.link import ViewLink
+    from services.views.people.web import People, PeopleSettings
     from services.views.state import ViewState
 
     assert isinstance(settings, ConsoleSettings)

@@ -138,8 +138,14 @@ def test_no_service_imports_another_service():
     assert bad == [], "a service imports another one:\n" + "\n".join(bad)
 
 
+def _views_outside_the_people_pages() -> list[str]:
+    return [m for m in imports() if within(m, "services.views") and not within(m, "services.views.people")]
+
+
 def test_the_views_import_no_service_and_their_state_and_page_server_no_bus():
-    views = [m for m in imports() if within(m, "services.views")]
+    """The live views are clients of the bus only; the people pages (their own test below) use grounding's
+    learning, and only `tbsnav console` reaches them."""
+    views = _views_outside_the_people_pages()
     assert {"services.views.state", "services.views.console", "services.views.link"} <= set(views)
     assert offenders(views, lambda _m, name: service_of(name) is not None) == []
     assert is_core("services.views.state") and is_core("services.views.console")
@@ -149,14 +155,17 @@ def test_the_views_import_no_service_and_their_state_and_page_server_no_bus():
 
 
 def test_the_people_pages_are_cores_that_only_the_console_command_mounts():
-    """The teach and study pages (services/people) use grounding's learning like an offline command; they
-    know neither Zenoh nor the bus, and the views reach them only from `tbsnav console`, which mounts them."""
-    people = [m for m in imports() if within(m, "services.people")]
-    assert {"services.people.teach", "services.people.study", "services.people.web"} <= set(people)
+    """The teach and study pages (services/views/people) use grounding's learning like an offline command;
+    they know neither Zenoh nor the bus, and the views reach them only from `tbsnav console`, which mounts
+    them."""
+    people = [m for m in imports() if within(m, "services.views.people")]
+    assert {"services.views.people.teach", "services.views.people.study", "services.views.people.web"} <= set(
+        people
+    )
     assert all(is_core(m) for m in people)
     assert offenders(people, lambda _m, name: within(name, "zenoh") or within(name, "common.bus")) == []
-    views = [m for m in imports() if within(m, "services.views")]
-    mounting = {m for m in views if any(within(name, "services.people") for name in imports()[m])}
+    views = _views_outside_the_people_pages()
+    mounting = {m for m in views if any(within(name, "services.views.people") for name in imports()[m])}
     assert mounting == {"services.views.cli"}
 
 

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.scene import default_scene, scene_to_dict
-from services.people.study import (
+from services.views.people.study import (
     Study,
     StudyError,
     answers_folder,

@@ -25,8 +25,8 @@ from common.errors import UserError
 from common.scene import Scene
 from common.world import world_from_scene
 from services.grounding.relations import LEARNED_RELATIONS
-from services.people import study as studies
-from services.people.teach import ENOUGH, TeachBook, compare_with_shipped, counts
+from services.views.people import study as studies
+from services.views.people.teach import ENOUGH, TeachBook, compare_with_shipped, counts
 from services.views.state import world_picture
 
 __all__ = ["PAGE_FILES", "People", "PeopleSettings"]
@@ -75,7 +75,7 @@ class People:
     ) -> None:
         self.settings = settings
         self.book = TeachBook(settings.profiles, settings.teach_scenes, live_scene)
-        folder = resources.files("services.people") / "static"
+        folder = resources.files("services.views.people") / "static"
         self.files = {name: (folder / name).read_bytes() for name in PAGE_FILES}
         self.training: dict[str, _Training] = {}
         self._tasks: set[asyncio.Task[Any]] = set()

@@ -29,7 +29,7 @@ def _commands(args: argparse.Namespace, scene_names: list[str]) -> list[tuple[st
             line.strip() for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")
         ]
     if not lines:
-        from services.people.study import PAPER_COMMANDS
+        from services.views.people.study import PAPER_COMMANDS
 
         lines = list(PAPER_COMMANDS)
     commands = []
@@ -43,7 +43,7 @@ def _commands(args: argparse.Namespace, scene_names: list[str]) -> list[tuple[st
 
 
 def _run_new(args: argparse.Namespace) -> int:
-    from services.people.study import make_study, write_study
+    from services.views.people.study import make_study, write_study
 
     scenes = {}
     for file in args.scene or ():
@@ -70,7 +70,7 @@ def _run_new(args: argparse.Namespace) -> int:
 
 
 def _run_report(args: argparse.Namespace) -> int:
-    from services.people.study import format_report, load_study, report
+    from services.views.people.study import format_report, load_study, report
 
     result = report(load_study(args.study))
     print(json.dumps(result, indent=1) if args.json else format_report(result))
@@ -78,7 +78,7 @@ def _run_report(args: argparse.Namespace) -> int:
 
 
 def _run_release(args: argparse.Namespace) -> int:
-    from services.people.study import load_study, release
+    from services.views.people.study import load_study, release
 
     held = release(load_study(args.study), args.participant)
     print(

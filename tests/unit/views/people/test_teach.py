@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from common.scene import default_scene
 from services.grounding.learning.dataset import DatasetError, load_examples, validate_line
-from services.people.teach import TeachBook, TeachError, counts, prompt_triples
+from services.views.people.teach import TeachBook, TeachError, counts, prompt_triples
 
 pytestmark = pytest.mark.unit
 

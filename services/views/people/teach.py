@@ -1,6 +1,6 @@
 """Teaching a profile by clicks: prompts drawn from a scene, each answer one line of the profile's examples.
 
-The web page (:mod:`services.people.web`) and the tests drive :class:`TeachBook`; the examples are in
+The web page (:mod:`services.views.people.web`) and the tests drive :class:`TeachBook`; the examples are in
 the format ``tbsnav teach --profile`` writes, so ``tbsnav train relations --profile`` learns from them.
 """
 

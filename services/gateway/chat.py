@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import queue
 import sys
 import threading
@@ -28,12 +29,14 @@ HELP = """\
 Type a command, e.g.:  navigate covertly around the building to the car left of the fire hydrant
   /scene          what the robot sees: each object, its labels and position
   /scene FILE.png the same, as a picture
-  /stop           stop the robot: a running search ends and says what it covered
+  /stop           stop the robot: a running command ends and says what it covered (Ctrl-C too)
+  /home           stop, and drive the robot back to where it started
   /help           this help
   /quit           leave (Ctrl-D works too)
 After a question ("Which car do you mean?") answer with a number, "the first one" or an object id.
 A search ("search for the person behind the building") runs while you type: its progress is shown,
-its answer comes when it ends; a new command or /stop cancels it."""
+its answer comes when it ends; a new command or /stop cancels it. When the robot senses as it drives,
+every command runs that way."""
 
 
 class ChatClient(Node):
@@ -85,18 +88,30 @@ class ChatClient(Node):
             self._progress_subscriber = None
         super().close()
 
-    def stop(self) -> None:
-        """Stop the robot: the running search is cancelled and answers what it covered."""
-        self.stop_robot(self.client_id)
+    def stop(self, *, home: bool = False) -> None:
+        """Stop the robot: the running search is cancelled and answers what it covered; ``home``: then
+        drive it back to its start."""
+        self.stop_robot(self.client_id, home=home)
+
+    def senses(self) -> bool:
+        """Whether perception senses as the robot drives (then every command runs with the robot in the
+        loop and answers when it ends); False when the world cannot be had."""
+        try:
+            return self.world().mode == "sensed"
+        except QueryFailed:
+            return False
 
     def send(self, text: str, *, search: bool | None = None) -> messages.CommandReply:
         """Send one line to the gateway and return its reply, or the ``error`` reply made here when the
         gateway did not give one (:meth:`common.bus.Node.send_command`; see :meth:`answered`).
 
         A search waits up to ``search_timeout`` (its answer comes when it
-        ends), anything else ``timeout``; ``search`` says which, when the
-        caller has read the text already.
+        ends), and so does every command when perception senses as the robot
+        drives (:meth:`senses`: the robot is in the loop); anything else
+        ``timeout``; ``search`` says which, when the caller knows already.
         """
+        if search is None and not is_search(text) and self.senses():
+            search = True
         return self.send_command(
             text, self.client_id, self.timeout, search_timeout=self.search_timeout, search=search
         )
@@ -231,11 +246,14 @@ class ChatSession:
         elif line == "/stop":
             self.client.stop()
             self.output("stop sent")
+        elif line == "/home":
+            self.client.stop(home=True)
+            self.output("stop sent; the robot drives back to its start")
         elif line.startswith("/scene"):
             self._scene(line[len("/scene") :].strip())
         elif line.startswith("/"):
             self.output(f"unknown command {line.split()[0]}; /help lists them")
-        elif is_search(line):  # the one reading of the line here; the gateway parses it as it enters
+        elif is_search(line) or self.client.senses():  # the gateway parses the line as it enters
             self._search(line)
         else:
             self.output(format_reply(self.client.send(line, search=False)))
@@ -256,7 +274,8 @@ class ChatSession:
 
         thread = threading.Thread(target=answer, name="chat-search", daemon=True)
         self.searches.append(thread)
-        self.output("searching; progress follows (/stop or a new command cancels)")
+        doing = "searching" if is_search(line) else "driving"
+        self.output(f"{doing}; progress follows (/stop, Ctrl-C or a new command cancels)")
         thread.start()
 
     def _print_progress(self) -> None:
@@ -286,6 +305,12 @@ class ChatSession:
             self.output(f"cannot see the world: {error}. Is perception running?")
             return
         self.output(world_listing(world))
+        try:
+            pose = self.client.pose()
+        except QueryFailed:
+            pass
+        else:
+            self.output(f"robot at ({pose.x:.1f}, {pose.y:.1f}), facing {math.degrees(pose.yaw):.0f}°")
         if target:
             if self.draw_scene is None:
                 self.output("pictures are not available here")
@@ -312,6 +337,10 @@ class ChatSession:
                 return
             except KeyboardInterrupt:
                 self.output("")
+                if any(thread.is_alive() for thread in self.searches):
+                    # Ctrl-C ends the running command, as /stop does: the robot must not drive on.
+                    self.client.stop()
+                    self.output("stop sent")
                 continue
             if not self.handle(line):
                 return

@@ -48,6 +48,8 @@ class ConversationSettings:
 
     ``deadline_s``: how long a command may take before a ``timeout`` reply;
     ``search_deadline_s``: the same for a search, which drives the robot round.
+    ``in_the_loop``: navigate and observe go to the executive too, which
+    drives them with the robot sensing on the way (a system that senses).
     ``clarify_ratio``: ask which object is meant when the second goal's
     probability is at least this fraction of the first's. ``candidates``: how
     many objects a clarify (or ok) reply lists at most; ``plausible_share``: an object is listed only
@@ -71,6 +73,7 @@ class ConversationSettings:
     max_clarifications: int = 10_000
     max_pending_per_client: int = 32
     """Commands one client may have in flight at once; more are refused at once (a fair share)."""
+    in_the_loop: bool = False
 
 
 @dataclass
@@ -353,6 +356,8 @@ class Conversation:
         self.alive: set[str] = set()
         self.pending: dict[str, Pending] = {}
         self.searches: dict[str, Pending] = {}
+        self._orphaned: set[str] = set()
+        """Searches in flight when the executive's token went: answered if a token comes back."""
         """Searches in flight, sent to the executive (kept apart: their deadline is far longer than a
         command's, and no grounding or plan comes about them)."""
         self.clarifications: OrderedDict[str, Clarification] = OrderedDict()
@@ -361,9 +366,31 @@ class Conversation:
         self._liveliness_settled = -math.inf
 
     # -- liveliness --
-    def liveliness(self, service: str, alive: bool) -> None:
-        """A service's liveliness token appeared (``alive``) or went."""
+    def liveliness(self, service: str, alive: bool) -> Replies:
+        """A service's liveliness token appeared (``alive``) or went. The commands an executive was driving
+        when its token went are answered (``error``, saying so) when a token comes back: a restarted
+        executive does not know them, so no answer would come before their deadline. While it is gone a
+        late answer from it is still taken (its token may have gone with a link, not with the process)."""
         (self.alive.add if alive else self.alive.discard)(service)
+        if service != EXECUTIVE_SERVICE:
+            return {}
+        if not alive:
+            self._orphaned |= set(self.searches)
+            return {}
+        reason = (
+            "the executive stopped while it drove this command and has started again without it (the robot "
+            "finished at most its current leg); send the command again"
+        )
+        replies = {
+            command_id: self.refusal(command_id, reason, search.text, search.command)
+            for command_id, search in self.searches.items()
+            if command_id in self._orphaned
+        }
+        for command_id in replies:
+            del self.searches[command_id]
+            self._remember(command_id, "error")
+        self._orphaned.clear()
+        return replies
 
     def not_alive(self) -> list[str]:
         """The needed services whose token is missing now, in the order of ``services``."""
@@ -429,7 +456,7 @@ class Conversation:
                 expired = "" if clarification is None else " (the last one expired)"
                 message = NO_QUESTION.format(text=_shown(text.strip()), expired=expired)
             return self._answered_at_once(self.refusal(command_id, message, text))
-        if command.action == "search":
+        if command.action == "search" or self.settings.in_the_loop:
             unavailable = self._unavailable(command_id, text, command, now)
             if unavailable is not None:
                 return unavailable
@@ -467,7 +494,8 @@ class Conversation:
         """An ``error`` reply at once, naming them, when services the command needs are known not alive."""
         if now < self._liveliness_settled:
             return None
-        needed = (EXECUTIVE_SERVICE,) if command.action == "search" else COMMAND_SERVICES
+        in_the_loop = command.action == "search" or self.settings.in_the_loop
+        needed = (EXECUTIVE_SERVICE,) if in_the_loop else COMMAND_SERVICES
         gone = [name for name in self.not_alive() if name in needed]
         if not gone:
             return None
@@ -515,7 +543,9 @@ class Conversation:
         if pending is None:
             self.log.debug("ignored a search result about command %s, not in flight", message.command_id)
             return {}
-        status: Literal["ok", "error"] = "error" if message.ended in ("cancelled", "failed") else "ok"
+        status: Literal["ok", "error"] = (
+            "error" if message.ended in ("cancelled", "failed", "not found") else "ok"
+        )
         self._remember(pending.command_id, status)
         goal = (
             None

@@ -287,6 +287,53 @@ def _outcome_fields(outcome: CaseOutcome) -> dict[str, Any]:
     }
 
 
+def _run_sensed(args: argparse.Namespace) -> int:
+    """``--sensed``: the robot runs, driven with simulated sensing, beside the oracle and the paper."""
+    from services.executive.robot_runs import (
+        ROBOT_RUNS,
+        load_robot_runs,
+        run_all,
+        summary,
+    )
+    from services.executive.robot_runs import report as runs_report
+
+    cases = load_robot_runs(args.set or ROBOT_RUNS)
+    if args.only:
+        cases = [c for c in cases if c.id.startswith(args.only) or c.scene_name == args.only]
+        if not cases:
+            raise UserError(f"--only {args.only!r}: no case id starts so and no scene is so named")
+    if not 1 <= args.max_steps <= 1000:
+        raise UserError(f"--max-steps: expected 1 to 1000 legs, got {args.max_steps}")
+
+    def tell(result: Any) -> None:
+        if not args.json:
+            mark = "best" if result.best else "valid" if result.valid else "miss"
+            print(
+                f"  {result.case.id}: {result.goal} ({mark}, {result.ended}, {result.driven_m:.0f} m)",
+                flush=True,
+            )
+
+    results = run_all(
+        cases,
+        Planner(),
+        seed=args.seed,
+        max_steps=args.max_steps,
+        settings=settings_from_arguments(args),
+        weights=resolve_weights(args.profile, args.feature_set),
+        on_result=tell,
+    )
+    if args.json:
+        print(json.dumps({"cases": [summary(r) for r in results]}))
+        return 0
+    scenes = len({c.scene_name for c in cases})
+    heading = (
+        f"{len(cases)} judged commands over {scenes} scenes, driven with simulated sensing "
+        f"(seed {args.seed}); oracle: the same command grounded with the whole world known"
+    )
+    print("\n".join(runs_report(results, heading)))
+    return 0
+
+
 def _summary(outcomes: Sequence[CaseOutcome]) -> str:
     n = len(outcomes)
     best = sum(o.best for o in outcomes)
@@ -300,6 +347,8 @@ def _paper_model(args: argparse.Namespace) -> argparse.Namespace:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.sensed:
+        return _run_sensed(args)
     if not args.scale > 0:
         raise UserError(f"--scale: expected a positive factor, got {args.scale}")
     sets = [("set", Path(args.set))] if args.set else [("development", JUDGED_SET), ("test", TEST_SET)]
@@ -351,12 +400,35 @@ def register(commands: Commands) -> None:
         "evaluate",
         description="Ground the hand-judged commands (the development set and the frozen test set, apart) "
         "and print how often the answer is the best one and an acceptable one, per relation and per scale, "
-        "beside the paper's own model and the paper's figures.",
+        "beside the paper's own model and the paper's figures. With --sensed, the robot experiment instead: "
+        "judged commands driven with simulated sensing.",
     )
     parser.add_argument(
         "--set",
         metavar="FILE",
-        help="one judged set (default: the shipped development set and the frozen test set, each reported)",
+        help="one judged set (default: the shipped development set and the frozen test set, each reported; "
+        "with --sensed, the shipped robot runs)",
+    )
+    parser.add_argument(
+        "--sensed",
+        action="store_true",
+        help="the robot runs instead: 5 scenes, 10 commands each (5 simple, 5 complex), each driven with "
+        "simulated sensing and the robot in the loop, beside the whole world known and the paper's robot",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="with --sensed: the sensing noise seed"
+    )
+    parser.add_argument(
+        "--max-steps",
+        type=int,
+        default=40,
+        metavar="N",
+        help="with --sensed: most legs per command (default 40)",
+    )
+    parser.add_argument(
+        "--only",
+        metavar="ID",
+        help="with --sensed: only the cases whose id starts so, or those of the scene so named",
     )
     parser.add_argument(
         "--scale",

@@ -12,8 +12,7 @@ from typing import TYPE_CHECKING
 from common.errors import UserError
 from common.tbs import parse
 from services.executive.options import DEFAULT_MAX_STEPS, MAX_DRIVE_STEPS, STRATEGIES
-from services.grounding.options import settings_from_arguments
-from services.pipeline.cli import add_command_arguments, scene_from_arguments
+from services.grounding.options import add_command_arguments, scene_from_arguments, settings_from_arguments
 from services.planning.options import add_planner_arguments, planner_from_arguments
 
 if TYPE_CHECKING:

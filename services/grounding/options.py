@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 from common.errors import UserError
 
 if TYPE_CHECKING:
+    from common.scene import Scene
     from services.grounding.inference import GroundingSettings
 
 __all__ = [
@@ -15,7 +16,9 @@ __all__ = [
     "DEFAULT_ALPHA",
     "DEFAULT_FEATURE_SET",
     "FEATURE_SETS",
+    "add_command_arguments",
     "add_grounding_arguments",
+    "scene_from_arguments",
     "settings_from_arguments",
 ]
 
@@ -68,3 +71,18 @@ def settings_from_arguments(args: argparse.Namespace) -> GroundingSettings:
         return GroundingSettings(**changes)  # type: ignore[arg-type]
     except ValueError as error:
         raise UserError(f"--alpha: {error}") from None
+
+
+def add_command_arguments(parser: argparse.ArgumentParser, example: str) -> None:
+    """The text, ``--scene`` and grounding's flags, as every offline command that grounds a text takes them
+    (``ground``, ``plan``, ``search``, ``drive``)."""
+    parser.add_argument("text", metavar="TEXT", help=f'the command, e.g. "{example}"')
+    parser.add_argument("--scene", metavar="FILE", help="scene file (default: the embedded default scene)")
+    add_grounding_arguments(parser)
+
+
+def scene_from_arguments(args: argparse.Namespace) -> Scene:
+    """The scene of ``--scene``, or the embedded default scene."""
+    from common.scene import default_scene, load_scene
+
+    return load_scene(args.scene) if args.scene else default_scene()

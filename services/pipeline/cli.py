@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from services.grounding.options import add_grounding_arguments, settings_from_arguments
+from services.grounding.options import add_command_arguments, scene_from_arguments, settings_from_arguments
 from services.planning.options import (
     add_planner_arguments,
     add_view_arguments,
@@ -18,14 +18,13 @@ from services.planning.options import (
 
 if TYPE_CHECKING:
     from common.commands import Commands
-    from common.scene import Scene
     from services.grounding.inference import GroundingResult
     from services.pipeline.chain import PlannedCommand
 
 # The parsers load nothing heavy (numpy, numba, shapely): `--help` and a wrong flag answer at once; the
 # cores are imported when a command runs.
 
-__all__ = ["add_command_arguments", "format_grounding", "format_plan", "register", "scene_from_arguments"]
+__all__ = ["format_grounding", "format_plan", "register"]
 
 
 def format_grounding(result: GroundingResult, text: str) -> str:
@@ -77,13 +76,6 @@ def format_plan(planned: PlannedCommand, text: str) -> str:
 
 def _warning_lines(result: GroundingResult) -> list[str]:
     return [f"warning: {warning}" for warning in result.warnings]
-
-
-def scene_from_arguments(args: argparse.Namespace) -> Scene:
-    """The scene of ``--scene``, or the embedded default scene."""
-    from common.scene import default_scene, load_scene
-
-    return load_scene(args.scene) if args.scene else default_scene()
 
 
 def _run_ground(args: argparse.Namespace) -> int:
@@ -147,13 +139,6 @@ def _run_plan(args: argparse.Namespace) -> int:
     if args.png is not None:
         print(f"picture: {args.png}")
     return 0
-
-
-def add_command_arguments(parser: argparse.ArgumentParser, example: str) -> None:
-    """The text, ``--scene`` and grounding's flags, as ``ground``, ``plan`` and ``search`` take them."""
-    parser.add_argument("text", metavar="TEXT", help=f'the command, e.g. "{example}"')
-    parser.add_argument("--scene", metavar="FILE", help="scene file (default: the embedded default scene)")
-    add_grounding_arguments(parser)
 
 
 def register(commands: Commands) -> None:

@@ -17,6 +17,7 @@ import shapely
 from common import messages
 from common.colours import GOAL_EDGE, HIGHLIGHT_EDGE, PATH_COLOUR, heat, label_colour, rgb
 from common.geometry import to_shapely
+from common.ros2_defaults import DEFAULT_FRAME
 from common.scene import Pose
 from common.world import World
 
@@ -34,9 +35,6 @@ __all__ = [
     "stamp",
     "world_markers",
 ]
-
-DEFAULT_FRAME = "map"
-"""The frame every message is given in unless ``--frame`` says otherwise."""
 
 Marker = dict[str, Any]
 

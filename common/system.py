@@ -65,7 +65,8 @@ class Participant:
 
     ``module`` is the service's module, whose ``main(argv)`` runs it as
     ``tbsnav COMMAND`` (``command``, by default the name); ``help`` is that
-    subcommand's one line in ``tbsnav --help``. An ``optional`` service is
+    subcommand's one line in ``tbsnav --help``; ``flags`` the light module whose ``FLAGS``
+    (:class:`common.service_flags.ServiceFlags`) is its command line, read before ``module`` is loaded. An ``optional`` service is
     started by ``tbsnav up`` only when asked for, and no other service waits for it.
     ``watches`` are the liveliness tokens it follows (key names). ``host`` is
     the machine of :data:`HOSTS` it runs on in a two-host deployment (a
@@ -79,6 +80,7 @@ class Participant:
     name: str
     module: str | None
     help: str | None = None
+    flags: str | None = None
     publishes: tuple[Endpoint, ...] = ()
     subscribes: tuple[Endpoint, ...] = ()
     answers: tuple[Endpoint, ...] = ()
@@ -191,7 +193,7 @@ def _endpoints(raw: Any, where: str) -> tuple[Endpoint, ...]:
 
 _ENDPOINT_LISTS = {"publishes", "subscribes", "answers", "asks", "watches"}
 _FIELDS = {
-    "services": {"module", "command", "optional", "help", "host", "niceness", *_ENDPOINT_LISTS},
+    "services": {"module", "flags", "command", "optional", "help", "host", "niceness", *_ENDPOINT_LISTS},
     "clients": {"user", "host", *_ENDPOINT_LISTS},
 }
 
@@ -212,6 +214,7 @@ def _participant(name: str, raw: dict[str, Any], is_service: bool) -> Participan
         name=name,
         module=raw.get("module"),
         help=raw.get("help"),
+        flags=raw.get("flags"),
         publishes=_endpoints(raw.get("publishes", []), f"{where}.publishes"),
         subscribes=_endpoints(raw.get("subscribes", []), f"{where}.subscribes"),
         answers=_endpoints(raw.get("answers", []), f"{where}.answers"),

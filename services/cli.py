@@ -32,12 +32,15 @@ class Entry:
     """A subcommand: its one-line help and the modules that make it.
 
     A ``program`` module has ``main(argv) -> int`` and parses its own flags
-    (the services, the router); the others have ``register(commands)``.
+    (the services, the router); the others have ``register(commands)``. A
+    service's ``flags`` module (its ``FLAGS``) answers help and a wrong flag
+    before the service itself is loaded.
     """
 
     help: str
     modules: tuple[str, ...]
     program: bool = False
+    flags: str | None = None
 
 
 COMMANDS: dict[str, Entry] = {
@@ -137,7 +140,7 @@ def entries() -> dict[str, Entry]:
     """
     system = load_system()
     services = {
-        s.subcommand: Entry(s.help or f"run the {s.name} service", (s.module,), program=True)
+        s.subcommand: Entry(s.help or f"run the {s.name} service", (s.module,), program=True, flags=s.flags)
         for s in system.services
         if s.module is not None
     }
@@ -203,6 +206,11 @@ def _run(args_list: list[str]) -> int:
     wanted = args_list[0] if args_list and args_list[0] in table else None
     if wanted is not None and table[wanted].program:
         (module,) = table[wanted].modules
+        if table[wanted].flags is not None:
+            # The flags first, without the service: help and a wrong flag exit here, at once.
+            from common.service_flags import service_parser
+
+            service_parser(importlib.import_module(table[wanted].flags).FLAGS).parse_args(args_list[1:])
         program: Callable[[list[str]], int] = importlib.import_module(module).main
         return program(args_list[1:])
     parser = build(wanted)

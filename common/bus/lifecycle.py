@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections.abc import Sequence
 
 from common import stopping
-from common.bus.config import add_zenoh_arguments, bound_line, configure_logging, open_session, zenoh_config
-from common.bus.service import DEFAULT_START_TIMEOUT_S, Service, StartError
+from common.bus.config import bound_line, configure_logging, open_session, zenoh_config
+from common.bus.service import Service, StartError
 from common.keys import Keys
-from common.system import DeclarationError, load_system
+from common.service_flags import ServiceFlags, service_parser
 
 __all__ = ["service_main"]
 
@@ -30,32 +29,16 @@ def service_main(cls: type[Service], argv: Sequence[str] | None = None) -> int:
     return stopping.run_until_signal(_run_service, cls, argv)
 
 
-def _declared(name: str) -> tuple[str, bool]:
-    """The service's subcommand, and whether it asks for anything (so may wait at start for it)."""
-    try:
-        service = load_system().service(name)
-    except DeclarationError:  # a service of a test or benchmark, not in deploy/system.toml
-        return name, True
-    return service.subcommand, bool(service.asks)
+def flags_of(cls: type[Service]) -> ServiceFlags:
+    """The service's flags: its light ``flags`` module's when it names one, else built from the class."""
+    if cls.flags is not None:
+        return cls.flags
+    return ServiceFlags(cls.name, (cls.__doc__ or "").split("\n")[0], cls.add_arguments)
 
 
 def _run_service(cls: type[Service], argv: Sequence[str] | None) -> int:
-    subcommand, asks = _declared(cls.name)
-    program = f"tbsnav {subcommand}"
-    parser = argparse.ArgumentParser(prog=program, description=(cls.__doc__ or "").split("\n")[0])
-    add_zenoh_arguments(parser, user=cls.name)
-    # A service that asks nothing (the recorder, perception) never waits at start: no flag to mislead.
-    parser.set_defaults(start_timeout=DEFAULT_START_TIMEOUT_S)
-    if asks:
-        parser.add_argument(
-            "--start-timeout",
-            type=float,
-            default=DEFAULT_START_TIMEOUT_S,
-            metavar="S",
-            help="seconds to wait at start for the latest value of each key the service follows (the "
-            f"world, the pose) before giving up (default {DEFAULT_START_TIMEOUT_S:g})",
-        )
-    cls.add_arguments(parser)
+    parser = service_parser(flags_of(cls))
+    program = parser.prog
     args = parser.parse_args(argv)
     configure_logging(args.log_level)
 

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 from functools import partial
-from typing import Any, Self
+from typing import Any, ClassVar, Self
 
 import zenoh
 
@@ -25,6 +25,7 @@ from common.fair import FairQueue
 from common.keys import Keys
 from common.messages import Message
 from common.scene import Pose
+from common.service_flags import DEFAULT_START_TIMEOUT_S, ServiceFlags
 from common.system import DeclarationError, Participant, load_system
 from common.world import LatestWorld, World, WorldError, pose_from_message
 
@@ -47,8 +48,6 @@ DEFAULT_PER_SHARE = 64
 _IDLE_WAIT_S = 0.05
 """Longest wait of the worker loop, so that a stop request is seen promptly."""
 
-DEFAULT_START_TIMEOUT_S = 30.0
-"""How long a service process waits at start for the latest value of each key it follows."""
 
 _FOLLOW_RETRY_S = (0.05, 0.5)
 """First and longest pause between two queries for a followed key's value at start."""
@@ -111,6 +110,11 @@ class Service(Node):
     alive means ready. Stop: the token first, then the inputs, then the queue
     is drained, then :meth:`on_stop`, then the publishers.
     """
+
+    flags: ClassVar[ServiceFlags | None] = None
+    """The service's command line, from its light ``flags`` module (which names its description and
+    adds its own flags) so that ``tbsnav NAME --help`` answers without loading the service; ``None``:
+    the class's first docstring line and :meth:`add_arguments`."""
 
     follow_timeout_s: float = 1.0
     """How long one query of :meth:`start` for a followed key's latest value waits."""

@@ -21,17 +21,14 @@ from common.errors import UserError
 from common.keys import Keys
 from common.scene import Pose
 from services.executive.drive import DriveConfig, DriveOutcome, DriveProgress, run_command
+from services.executive.flags import DEFAULT_SPEED_MPS, FLAGS
 from services.executive.search import SearchConfig, Sensed, way_blocked
 from services.planning.costmap import PlanningConfig
 from services.planning.errors import PlanningError
 from services.planning.modes import terms_for
-from services.planning.options import add_planner_arguments
 from services.planning.planner import Planner, warm_up
 
 __all__ = ["BusRobot", "ExecutiveService", "main"]
-
-DEFAULT_SPEED_MPS = 2.0
-"""How fast the executive drives the robot during a search."""
 
 _POLL_S = 0.05
 """How often a drive's progress is looked at."""
@@ -107,6 +104,8 @@ class ExecutiveService(Service):
     command, or a Stop cancels the running search, which answers ``cancelled``.
     """
 
+    flags = FLAGS
+
     name = "executive"
 
     def __init__(
@@ -126,25 +125,6 @@ class ExecutiveService(Service):
         self._running: tuple[threading.Thread, threading.Event] | None = None
         self._home: Pose | None = None
         """Where the robot stood when the first command came: where a Stop with ``home`` drives it back."""
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        """Grid resolution, robot radius, the drive speed and the most legs of a search."""
-        add_planner_arguments(parser)
-        parser.add_argument(
-            "--speed",
-            type=float,
-            default=DEFAULT_SPEED_MPS,
-            metavar="X",
-            help=f"drive speed during a search, metres per second (default {DEFAULT_SPEED_MPS:g})",
-        )
-        parser.add_argument(
-            "--max-steps",
-            type=int,
-            default=SearchConfig.max_steps,
-            metavar="N",
-            help=f"most legs a search drives (default {SearchConfig.max_steps})",
-        )
 
     @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:

@@ -24,6 +24,12 @@ from common.scene import Pose
 from common.tbs import parse
 from common.tbs.ast import RELATION_PHRASES, Command
 from common.world import World
+from services.gateway.flags import (
+    DEFAULT_CANDIDATES,
+    DEFAULT_CLARIFY_RATIO,
+    DEFAULT_DEADLINE_S,
+    DEFAULT_SEARCH_DEADLINE_S,
+)
 
 __all__ = [
     "Candidate",
@@ -63,10 +69,10 @@ class ConversationSettings:
     searches) one client may have in flight; the next is refused at once.
     """
 
-    deadline_s: float = 5.0
-    search_deadline_s: float = 900.0
-    clarify_ratio: float = 0.75
-    candidates: int = 3
+    deadline_s: float = DEFAULT_DEADLINE_S
+    search_deadline_s: float = DEFAULT_SEARCH_DEADLINE_S
+    clarify_ratio: float = DEFAULT_CLARIFY_RATIO
+    candidates: int = DEFAULT_CANDIDATES
     plausible_share: float = 0.1
     clarify_ttl_s: float = 300.0
     remembered: int = 10_000

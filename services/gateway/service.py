@@ -26,6 +26,7 @@ from services.gateway.dialogue import (
     SearchDispatch,
     describe_object,
 )
+from services.gateway.flags import FLAGS
 
 __all__ = ["GatewayService", "main"]
 
@@ -38,6 +39,8 @@ _LIVELINESS_SETTLE_S = 1.0
 class GatewayService(Service):
     """Answer TBS commands from chat clients: parse, publish, collect grounding and plan (or a search's
     result from the executive), reply."""
+
+    flags = FLAGS
 
     name = "gateway"
 
@@ -58,50 +61,6 @@ class GatewayService(Service):
         self._descriptions: dict[str, str] = {}
         self._described_in: tuple[World, Pose] | None = None
         self._pose_checked: tuple[tuple[object, float, float], SceneObject | None] | None = None
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        defaults = ConversationSettings()
-        parser.add_argument(
-            "--deadline",
-            type=float,
-            default=defaults.deadline_s,
-            metavar="S",
-            help=f"seconds before a command gets a timeout reply (default {defaults.deadline_s:g})",
-        )
-        parser.add_argument(
-            "--search-deadline",
-            type=float,
-            default=defaults.search_deadline_s,
-            metavar="S",
-            help=f"seconds before a search gets a timeout reply (default {defaults.search_deadline_s:g})",
-        )
-        parser.add_argument(
-            "--clarify-ratio",
-            type=float,
-            default=defaults.clarify_ratio,
-            metavar="X",
-            help="ask which object is meant when the second goal has at least this fraction of the "
-            f"first's probability (default {defaults.clarify_ratio:g}; above 1 never asks)",
-        )
-        parser.add_argument(
-            "--candidates",
-            type=int,
-            default=defaults.candidates,
-            metavar="N",
-            help=f"objects listed in clarify and ok replies (default {defaults.candidates})",
-        )
-        parser.add_argument(
-            "--in-the-loop",
-            action="store_true",
-            help="send navigate and observe commands to the executive too, which drives them with the robot "
-            "sensing as it goes (set by tbsnav up --sensed)",
-        )
-        # For tests only: hold each Grounding this long before handling it, so that its Plan wins the
-        # race to the gateway (the order Zenoh does not guarantee across publishers).
-        parser.add_argument(
-            "--debug-delay-grounding", type=float, default=0.0, metavar="S", help=argparse.SUPPRESS
-        )
 
     @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:

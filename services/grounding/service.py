@@ -21,6 +21,7 @@ from common.pathcost import PathCostQuery, costs_from_rows, query_to_message
 from common.scene import Pose
 from common.system import Participant
 from common.world import World
+from services.grounding.flags import DEFAULT_PATH_COST_TIMEOUT_S, FLAGS
 from services.grounding.footprints import compile_kernels
 from services.grounding.inference import (
     GroundingError,
@@ -29,13 +30,10 @@ from services.grounding.inference import (
     ground,
     prepare_world,
 )
-from services.grounding.options import add_grounding_arguments, settings_from_arguments
+from services.grounding.options import settings_from_arguments
 from services.grounding.relations import RelationWeights, resolve_weights
 
 __all__ = ["GroundingService", "main"]
-
-DEFAULT_PATH_COST_TIMEOUT_S = 2.0
-"""How long a command waits for planning's path costs before it is grounded without them."""
 
 MIN_PATH_COST_WAIT_S = 0.01
 """A command whose deadline leaves less than this for path costs is grounded without them."""
@@ -43,6 +41,8 @@ MIN_PATH_COST_WAIT_S = 0.01
 
 class GroundingService(Service):
     """Grounds each Command in the latest WorldModel from the latest RobotPose and publishes a Grounding."""
+
+    flags = FLAGS
 
     name = "grounding"
 
@@ -61,18 +61,6 @@ class GroundingService(Service):
         self.settings = settings or GroundingSettings()
         self.path_cost_timeout = path_cost_timeout
         self._deadline_ns: int | None = None
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        """The weights and path-cost flags of ``tbsnav ground``, and how long to wait for path costs."""
-        add_grounding_arguments(parser)
-        parser.add_argument(
-            "--path-cost-timeout",
-            type=float,
-            default=DEFAULT_PATH_COST_TIMEOUT_S,
-            metavar="S",
-            help=f"seconds to wait for planning's path costs (default {DEFAULT_PATH_COST_TIMEOUT_S:g})",
-        )
 
     @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:

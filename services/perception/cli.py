@@ -6,13 +6,14 @@ import argparse
 import json
 from typing import TYPE_CHECKING, Any
 
-from common.codec import own_fields
-from common.geometry import centroid, polygon_area
-from common.world import World, pose_to_message, world_to_message
-from services.perception.options import add_perception_arguments, perceiver_from_arguments
+from services.perception.flags import add_perception_arguments
 
 if TYPE_CHECKING:
     from common.commands import Commands
+    from common.world import World
+
+# The parser loads nothing heavy (numpy, shapely, msgspec): `--help` and a wrong flag answer at once; the
+# cores are imported when the command runs.
 
 __all__ = ["perceive_document", "register", "world_table"]
 
@@ -42,6 +43,9 @@ def register(commands: Commands) -> None:
 
 def perceive_document(world: World, sources: dict[str, str] | None = None) -> dict[str, Any]:
     """The JSON of ``tbsnav perceive --json``: the WorldModel fields, and each object's source if given."""
+    from common.codec import own_fields
+    from common.world import world_to_message
+
     document = own_fields(world_to_message(world, source="perception"))
     if sources is not None:
         for item in document["objects"]:
@@ -51,6 +55,8 @@ def perceive_document(world: World, sources: dict[str, str] | None = None) -> di
 
 def world_table(world: World, sources: dict[str, str] | None = None) -> str:
     """The world as a readable table: id, centre, area, vertices and the most likely labels."""
+    from common.geometry import centroid, polygon_area
+
     head = f"world: {world.mode}, seq {world.seq}, {len(world.objects)} objects, bounds {list(world.bounds)}"
     columns = ["id", *(["source"] if sources is not None else []), "centre", "area m²", "vertices", "labels"]
     rows = []
@@ -78,6 +84,10 @@ def world_table(world: World, sources: dict[str, str] | None = None) -> str:
 
 def run_perceive(args: argparse.Namespace) -> int:
     """Print the world model of ``--scene`` (JSON with ``--json``, else a table)."""
+    from common.codec import own_fields
+    from common.world import pose_to_message
+    from services.perception.options import perceiver_from_arguments
+
     perceiver = perceiver_from_arguments(args)
     sources = perceiver.sources() if args.sources else None
     if args.json:

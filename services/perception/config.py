@@ -21,7 +21,6 @@ __all__ = [
     "SENSOR_FORMAT",
     "SensorConfig",
     "SensorConfigError",
-    "add_sensor_arguments",
     "default_sensor_config_path",
     "load_sensor_config",
     "parse_sensor_config",
@@ -132,38 +131,6 @@ _LIDAR_FLAGS = {
     "max_range": "max_range_m",
     "range_noise": "range_noise_m",
 }
-
-
-def add_sensor_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the flags of simulated sensing (shared by ``tbsnav perceive`` and the perception service)."""
-    group = parser.add_argument_group("simulated sensing (with --sensed)")
-    group.add_argument(
-        "--sensed", action="store_true", help="simulate LADAR sensing instead of reading the scene as it is"
-    )
-    group.add_argument(
-        "--seed", type=int, default=0, metavar="N", help="seed of the sensing noise (default: 0)"
-    )
-    group.add_argument("--sensor-config", metavar="FILE", help="a tbsnav.sensor/1 JSON file of settings")
-    group.add_argument("--confusion", metavar="FILE", help="a tbsnav.confusion/1 file for the classifier")
-    group.add_argument("--beams", type=int, metavar="N", help=f"LADAR beams (default: {LidarConfig.beams})")
-    group.add_argument(
-        "--fov",
-        type=float,
-        metavar="DEG",
-        help=f"LADAR field of view, degrees (default: {LidarConfig.fov_deg:g})",
-    )
-    group.add_argument(
-        "--max-range",
-        type=float,
-        metavar="M",
-        help=f"LADAR range, metres (default: {LidarConfig.max_range_m:g})",
-    )
-    group.add_argument(
-        "--range-noise",
-        type=float,
-        metavar="M",
-        help=f"standard deviation of range noise, metres (default: {LidarConfig.range_noise_m:g})",
-    )
 
 
 def sensor_config_from_arguments(args: argparse.Namespace) -> SensorConfig:

@@ -10,6 +10,12 @@ from numpy.typing import NDArray
 
 from common.raycast import Segments, cast_rays, cast_rays_reference, segments_from_polygons
 from common.scene import Pose
+from services.perception.flags import (
+    DEFAULT_BEAMS,
+    DEFAULT_FOV_DEG,
+    DEFAULT_MAX_RANGE_M,
+    DEFAULT_RANGE_NOISE_M,
+)
 
 __all__ = [
     "LidarConfig",
@@ -34,11 +40,11 @@ class LidarConfig:
     standard deviation.
     """
 
-    beams: int = 1440
-    fov_deg: float = 360.0
-    max_range_m: float = 30.0
+    beams: int = DEFAULT_BEAMS
+    fov_deg: float = DEFAULT_FOV_DEG
+    max_range_m: float = DEFAULT_MAX_RANGE_M
     min_range_m: float = 0.05
-    range_noise_m: float = 0.02
+    range_noise_m: float = DEFAULT_RANGE_NOISE_M
 
     def __post_init__(self) -> None:
         problems = []

@@ -1,4 +1,5 @@
-"""The flags that choose a scene and how it is perceived, shared by ``tbsnav perceive`` and the service."""
+"""A perceiver from the flags that choose a scene and how it is perceived (services/perception/flags.py),
+shared by ``tbsnav perceive`` and the service."""
 
 from __future__ import annotations
 
@@ -6,10 +7,10 @@ import argparse
 import math
 
 from common.scene import Pose, default_scene, load_scene
-from services.perception.config import add_sensor_arguments, sensor_config_from_arguments
+from services.perception.config import sensor_config_from_arguments
 from services.perception.sensing import Perceiver, PoseError
 
-__all__ = ["PoseError", "add_perception_arguments", "parse_pose", "perceiver_from_arguments"]
+__all__ = ["PoseError", "parse_pose", "perceiver_from_arguments"]
 
 
 def parse_pose(text: str) -> Pose:
@@ -24,15 +25,6 @@ def parse_pose(text: str) -> Pose:
     if not all(math.isfinite(v) for v in values):
         raise PoseError(f"--pose {text!r}: expected finite numbers")
     return Pose(*values)
-
-
-def add_perception_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--scene``, ``--pose`` and the sensing flags."""
-    parser.add_argument("--scene", metavar="FILE", help="a tbsnav.scene/1 file (default: the embedded scene)")
-    parser.add_argument(
-        "--pose", metavar="X,Y[,YAW]", help="place the robot here instead of the scene's pose"
-    )
-    add_sensor_arguments(parser)
 
 
 def perceiver_from_arguments(args: argparse.Namespace) -> Perceiver:

@@ -13,16 +13,11 @@ from common import messages
 from common.bus import Responder, Service, service_main
 from common.keys import Keys
 from common.world import pose_from_message, pose_to_message, world_to_message
-from services.perception.options import add_perception_arguments, perceiver_from_arguments
+from services.perception.flags import DEFAULT_DRIVE_PERIOD_S, DEFAULT_RATE_HZ, FLAGS
+from services.perception.options import perceiver_from_arguments
 from services.perception.sensing import Perceiver, PoseError
 
 __all__ = ["DEFAULT_DRIVE_PERIOD_S", "DEFAULT_RATE_HZ", "PerceptionService", "main"]
-
-DEFAULT_RATE_HZ = 1.0
-"""How often the latest world and pose are republished, changed or not."""
-
-DEFAULT_DRIVE_PERIOD_S = 0.1
-"""Time step of a drive: the robot moves (and, sensed, rescans) this often."""
 
 MAX_RATE_HZ = 1000.0
 """Fastest republish rate accepted."""
@@ -33,6 +28,8 @@ MAX_DRIVE_PERIOD_S = 60.0
 
 class PerceptionService(Service):
     """Perception: publishes the world model and the robot's pose, answers for the latest, moves the robot."""
+
+    flags = FLAGS
 
     name = "perception"
 
@@ -56,32 +53,6 @@ class PerceptionService(Service):
         self.rate_hz = rate_hz
         self.drive_period_s = drive_period_s
         self._last_step = time.monotonic()
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        """The scene and sensing flags, the republish rate and the drive time step."""
-        add_perception_arguments(parser)
-        parser.add_argument(
-            "--publish-rate",
-            dest="rate",
-            type=float,
-            default=DEFAULT_RATE_HZ,
-            metavar="HZ",
-            help=f"republish world and pose this often; 0: only on change (default: {DEFAULT_RATE_HZ:g})",
-        )
-        parser.add_argument(
-            "--scans",
-            action="store_true",
-            help="the world from a real laser's scans (the ROS 2 bridge's): tracks of what it sees, unknown, "
-            "beside the scene's terrain, instead of the scene's objects",
-        )
-        parser.add_argument(
-            "--drive-period",
-            type=float,
-            default=DEFAULT_DRIVE_PERIOD_S,
-            metavar="S",
-            help=f"time step of a drive, seconds (default: {DEFAULT_DRIVE_PERIOD_S:g})",
-        )
 
     @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:

@@ -8,7 +8,6 @@ import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Self
 
 import numpy as np
@@ -24,8 +23,9 @@ from common.scene import Pose
 from common.world import World, pose_from_message
 from services.planning.costmap import PlanningConfig
 from services.planning.errors import NoPathError, PlanningError
+from services.planning.flags import FLAGS
 from services.planning.modes import load_model, terms_for
-from services.planning.options import add_planner_arguments, add_view_arguments, view_config_from_arguments
+from services.planning.options import view_config_from_arguments
 from services.planning.pathcost import path_costs
 from services.planning.planner import PlannedPath, Planner, warm_up
 from services.planning.vantage import Vantage, ViewConfig, choose_vantage
@@ -48,6 +48,8 @@ class ActivePlan:
 class PlanningService(Service):
     """Planning: plans each grounding, answers path costs and cost maps, replans when the world changes."""
 
+    flags = FLAGS
+
     name = "planning"
 
     def __init__(
@@ -61,15 +63,6 @@ class PlanningService(Service):
         self.planner = planner or Planner()
         self.view = view or ViewConfig()
         self.active: ActivePlan | None = None
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        """Grid resolution, robot radius, the observe standoff and the weights file."""
-        add_planner_arguments(parser)
-        add_view_arguments(parser)
-        parser.add_argument(
-            "--weights", type=Path, metavar="FILE", help="term weights file (default: the shipped one)"
-        )
 
     @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:

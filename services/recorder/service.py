@@ -13,6 +13,7 @@ import zenoh
 
 from common.bus import RawKind, Service, service_main
 from common.keys import Keys, check_key_expression
+from services.recorder.flags import FLAGS
 from services.recorder.pump import DEFAULT_CAPACITY, PumpStats, SamplePump
 from services.recorder.writer import Recording, Rotation, SampleKind, output_path
 
@@ -32,6 +33,8 @@ class RecorderService(Service):
     file's summary and index.
     """
 
+    flags = FLAGS
+
     name = "recorder"
 
     def __init__(
@@ -50,45 +53,6 @@ class RecorderService(Service):
             recording, capacity=capacity, on_overflow=self._overflowed, on_error=self._failed
         )
         self.result: PumpStats | None = None
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        """Where to write, what to record, how much to queue, and when to start a new file."""
-        parser.add_argument(
-            "-o",
-            "--output",
-            default=".",
-            metavar="FILE",
-            help="the recording's file, or a folder in which to make one named after the start time, "
-            "e.g. tbsnav-20250301-142503.mcap (default: the current folder); an existing file is never "
-            "overwritten",
-        )
-        parser.add_argument(
-            "--keys",
-            metavar="EXPR",
-            help="the Zenoh key expression to record (default tbsnav/**: every robot's keys); "
-            "liveliness tokens coming and going under it are recorded too",
-        )
-        parser.add_argument(
-            "--queue",
-            type=int,
-            default=DEFAULT_CAPACITY,
-            metavar="N",
-            help="samples held for the writer before new ones are dropped, counted and reported "
-            f"(default {DEFAULT_CAPACITY:,})",
-        )
-        parser.add_argument(
-            "--split-mb",
-            type=float,
-            metavar="MB",
-            help="start a new file (NAME-0000.mcap, NAME-0001.mcap, ...) after this many megabytes",
-        )
-        parser.add_argument(
-            "--split-s",
-            type=float,
-            metavar="S",
-            help="start a new file after this many seconds (either limit, whichever comes first)",
-        )
 
     @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:

@@ -34,17 +34,9 @@ from common.ros2 import DEFAULT_FRAME, goal_pose_message, path_message, world_ma
 from common.scene import Pose
 from common.world import LatestWorld, WorldError, pose_record, pose_to_message
 from services.ros2.convert import InputError, ScanGeometry, check_command, odometry_pose, scan_points
+from services.ros2.flags import DEFAULT_COMMAND_TIMEOUT_S, DEFAULT_POSE_RATE_HZ, DEFAULT_SILENCE_S, FLAGS
 
 __all__ = ["DEFAULT_SILENCE_S", "Ros2Bridge", "main", "ros_environment"]
-
-DEFAULT_SILENCE_S = 2.0
-"""How long without odometry before the bridge says the ROS robot is silent."""
-
-DEFAULT_POSE_RATE_HZ = 10.0
-"""Most poses per second handed to perception: odometry comes at 50 Hz and more, each pose may rescan."""
-
-DEFAULT_COMMAND_TIMEOUT_S = 10.0
-"""How long a command waits for the gateway's reply (a search waits for its end)."""
 
 COMMAND_QUEUE = 16
 """Commands waiting for the gateway at most; one more is refused with an error reply."""
@@ -103,6 +95,8 @@ def fill(message_type: Any, data: dict[str, Any]) -> Any:
 class Ros2Bridge(Service):
     """The ROS 2 bridge: odometry, scans and commands from ROS; replies, goals, paths and marks to ROS."""
 
+    flags = FLAGS
+
     name = "ros2"
 
     def __init__(
@@ -144,46 +138,6 @@ class Ros2Bridge(Service):
         self._spin_thread: threading.Thread | None = None
         self._ros: Any = None
         self._lock = threading.Lock()  # the world and the last reply: the worker and the command thread
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        """The frame, the silence timeout, the pose rate, and ROS's own arguments."""
-        parser.add_argument(
-            "--frame",
-            default=DEFAULT_FRAME,
-            metavar="ID",
-            help=f"the map frame id of everything sent (default {DEFAULT_FRAME})",
-        )
-        parser.add_argument(
-            "--silence",
-            type=float,
-            default=DEFAULT_SILENCE_S,
-            metavar="S",
-            help=f"say so on the bus when no odometry came for S seconds (default {DEFAULT_SILENCE_S:g})",
-        )
-        parser.add_argument(
-            "--pose-rate",
-            type=float,
-            default=DEFAULT_POSE_RATE_HZ,
-            metavar="HZ",
-            help=f"most odometry poses per second handed to perception (default {DEFAULT_POSE_RATE_HZ:g})",
-        )
-        parser.add_argument(
-            "--command-timeout",
-            type=float,
-            default=DEFAULT_COMMAND_TIMEOUT_S,
-            metavar="S",
-            help=f"seconds a command waits for the gateway (default {DEFAULT_COMMAND_TIMEOUT_S:g})",
-        )
-        parser.add_argument(
-            "--ros-args",
-            dest="ros_args",
-            nargs=argparse.REMAINDER,
-            default=[],
-            metavar="ARGS",
-            help="ROS's own arguments, last on the line: -r FROM:=TO remaps a topic, -r __ns:=/r1 puts the "
-            "node in a robot's namespace, -p NAME:=VALUE sets a parameter",
-        )
 
     @classmethod
     def check_installed(cls) -> None:

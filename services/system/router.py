@@ -7,9 +7,8 @@ import sys
 from collections.abc import Sequence
 
 from common import stopping
-from common.bus import add_zenoh_arguments, configure_logging, open_session, zenoh_config
-from common.secure import router_settings
 from common.system import HOSTS, deploy_path, load_system
+from common.zenoh_flags import add_zenoh_arguments
 
 __all__ = ["main"]
 
@@ -40,6 +39,10 @@ def _run(argv: Sequence[str] | None) -> int:
         "router: each service and role may do what it declares there, nothing else",
     )
     args = parser.parse_args(argv)
+    # Zenoh is loaded once the flags are read: help and a wrong flag answer at once.
+    from common.bus import configure_logging, open_session, zenoh_config
+    from common.secure import router_settings
+
     args.mode = "router"
     if args.profile is not None and args.config == str(deploy_path("router.json5")):
         args.config = str(deploy_path(f"{args.profile}.json5"))

@@ -68,7 +68,7 @@ COMMANDS: dict[str, Entry] = {
     ),
     "evaluate": Entry(
         "ground the hand-judged held-out commands: accuracy per relation and per scale, beside the paper's",
-        ("services.pipeline.evaluate",),
+        ("services.pipeline.cli",),
     ),
     "score-path": Entry(
         "how well a path fits a navigation term: its cost against the optimal path's",

@@ -8,7 +8,12 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from services.grounding.options import add_command_arguments, scene_from_arguments, settings_from_arguments
+from services.grounding.options import (
+    add_command_arguments,
+    add_grounding_arguments,
+    scene_from_arguments,
+    settings_from_arguments,
+)
 from services.planning.options import (
     add_planner_arguments,
     add_view_arguments,
@@ -142,7 +147,7 @@ def _run_plan(args: argparse.Namespace) -> int:
 
 
 def register(commands: Commands) -> None:
-    """Add ``tbsnav ground`` and ``tbsnav plan``."""
+    """Add ``tbsnav ground``, ``tbsnav plan`` and ``tbsnav evaluate``."""
     ground = commands.add(
         "ground",
         description="Ground a TBS command in a scene: which object is the goal, which the path landmark, "
@@ -174,3 +179,57 @@ def register(commands: Commands) -> None:
         "--png", metavar="FILE", type=Path, help="draw the scene, cost map, goals and path into FILE (PNG)"
     )
     plan.set_defaults(run=_run_plan)
+    _register_evaluate(commands)
+
+
+def _register_evaluate(commands: Commands) -> None:
+    parser = commands.add(
+        "evaluate",
+        description="Ground the hand-judged commands (the development set and the frozen test set, apart) "
+        "and print how often the answer is the best one and an acceptable one, per relation and per scale, "
+        "beside the paper's own model and the paper's figures. With --sensed, the robot experiment instead: "
+        "judged commands driven with simulated sensing.",
+    )
+    parser.add_argument(
+        "--set",
+        metavar="FILE",
+        help="one judged set (default: the shipped development set and the frozen test set, each reported; "
+        "with --sensed, the shipped robot runs)",
+    )
+    parser.add_argument(
+        "--sensed",
+        action="store_true",
+        help="the robot runs instead: 5 scenes, 10 commands each (5 simple, 5 complex), each driven with "
+        "simulated sensing and the robot in the loop, beside the whole world known and the paper's robot",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="with --sensed: the sensing noise seed"
+    )
+    parser.add_argument(
+        "--max-steps",
+        type=int,
+        default=40,
+        metavar="N",
+        help="with --sensed: most legs per command (default 40)",
+    )
+    parser.add_argument(
+        "--only",
+        metavar="ID",
+        help="with --sensed: only the cases whose id starts so, or those of the scene so named",
+    )
+    parser.add_argument(
+        "--scale",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="multiply every scene by this factor first (default 1)",
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object: every case's outcome")
+    add_grounding_arguments(parser)
+    parser.set_defaults(run=_run_evaluate)
+
+
+def _run_evaluate(args: argparse.Namespace) -> int:
+    from services.pipeline.evaluate import run_evaluate
+
+    return run_evaluate(args)

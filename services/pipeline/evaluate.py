@@ -1,4 +1,5 @@
-"""``tbsnav evaluate``: the hand-judged held-out set, grounded, scored per relation and per scale."""
+"""``tbsnav evaluate``'s core: the hand-judged held-out set, grounded, scored per relation and per scale
+(its flags are in services/pipeline/cli.py)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from common.errors import UserError
 from common.labels import UNKNOWN_GOAL_WARNING
@@ -16,14 +17,11 @@ from common.tbs import parse
 from common.tbs.ast import And, Constraint, Leaf, Not, Or
 from common.world import world_from_scene
 from services.grounding.inference import GroundingError, GroundingResult, GroundingSettings, ground
-from services.grounding.options import add_grounding_arguments, settings_from_arguments
+from services.grounding.options import settings_from_arguments
 from services.grounding.relations import RelationWeights, resolve_weights
 from services.pipeline.chain import planner_path_costs
 from services.planning.costmap import PlanningConfig
 from services.planning.planner import Planner
-
-if TYPE_CHECKING:
-    from common.commands import Commands
 
 __all__ = [
     "JUDGED_SET",
@@ -32,7 +30,7 @@ __all__ = [
     "JudgedCase",
     "evaluate_cases",
     "load_judged_set",
-    "register",
+    "run_evaluate",
 ]
 
 JUDGED_SET = Path(__file__).parents[1] / "grounding" / "learning" / "data" / "judged.json"
@@ -346,7 +344,7 @@ def _paper_model(args: argparse.Namespace) -> argparse.Namespace:
     return argparse.Namespace(**{**vars(args), **PAPER_MODEL})
 
 
-def _run(args: argparse.Namespace) -> int:
+def run_evaluate(args: argparse.Namespace) -> int:
     if args.sensed:
         return _run_sensed(args)
     if not args.scale > 0:
@@ -392,51 +390,3 @@ def _run(args: argparse.Namespace) -> int:
         lines.append(f"  {set_name:<12} {model_name:<12} {_summary(outcomes)}")
     print("\n".join(lines))
     return 0
-
-
-def register(commands: Commands) -> None:
-    """Add ``tbsnav evaluate``."""
-    parser = commands.add(
-        "evaluate",
-        description="Ground the hand-judged commands (the development set and the frozen test set, apart) "
-        "and print how often the answer is the best one and an acceptable one, per relation and per scale, "
-        "beside the paper's own model and the paper's figures. With --sensed, the robot experiment instead: "
-        "judged commands driven with simulated sensing.",
-    )
-    parser.add_argument(
-        "--set",
-        metavar="FILE",
-        help="one judged set (default: the shipped development set and the frozen test set, each reported; "
-        "with --sensed, the shipped robot runs)",
-    )
-    parser.add_argument(
-        "--sensed",
-        action="store_true",
-        help="the robot runs instead: 5 scenes, 10 commands each (5 simple, 5 complex), each driven with "
-        "simulated sensing and the robot in the loop, beside the whole world known and the paper's robot",
-    )
-    parser.add_argument(
-        "--seed", type=int, default=0, metavar="N", help="with --sensed: the sensing noise seed"
-    )
-    parser.add_argument(
-        "--max-steps",
-        type=int,
-        default=40,
-        metavar="N",
-        help="with --sensed: most legs per command (default 40)",
-    )
-    parser.add_argument(
-        "--only",
-        metavar="ID",
-        help="with --sensed: only the cases whose id starts so, or those of the scene so named",
-    )
-    parser.add_argument(
-        "--scale",
-        type=float,
-        default=1.0,
-        metavar="X",
-        help="multiply every scene by this factor first (default 1)",
-    )
-    parser.add_argument("--json", action="store_true", help="print one JSON object: every case's outcome")
-    add_grounding_arguments(parser)
-    parser.set_defaults(run=_run)

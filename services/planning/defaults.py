@@ -1,4 +1,4 @@
-"""The planner's defaults: grid cell, clearance, observe's standoff.
+"""The planner's defaults: grid cell, clearance, observe's standoff, the navigation terms.
 
 They live apart from the planning core and from its flags (``options``), in a module that loads nothing
 heavy, so that ``tbsnav plan --help`` answers at once and the core and the flags share one value each
@@ -7,7 +7,9 @@ without importing each other.
 
 from __future__ import annotations
 
-__all__ = ["DEFAULT_RESOLUTION_M", "DEFAULT_ROBOT_RADIUS_M", "DEFAULT_STANDOFF_M"]
+from common.tbs.ast import SIMPLE_MODES
+
+__all__ = ["DEFAULT_RESOLUTION_M", "DEFAULT_ROBOT_RADIUS_M", "DEFAULT_STANDOFF_M", "TERMS"]
 
 DEFAULT_RESOLUTION_M = 0.5
 """Side of a grid cell."""
@@ -17,3 +19,6 @@ DEFAULT_ROBOT_RADIUS_M = 0.4
 
 DEFAULT_STANDOFF_M = 4.0
 """How far from the target's outline a vantage pose may stand, unless told otherwise."""
+
+TERMS: tuple[str, ...] = (*SIMPLE_MODES, "left", "right", "front", "behind", "near", "away", "around")
+"""Every navigation term with its own weight vector."""

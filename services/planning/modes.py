@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from common.tbs.ast import RELATIONS, SIMPLE_MODES
+from common.tbs.ast import RELATIONS
+from services.planning.defaults import TERMS
 from services.planning.errors import PlanningError
 from services.planning.features import FEATURE_NAMES
 
@@ -34,9 +35,6 @@ __all__ = [
     "unit_model",
     "weighted_sum",
 ]
-
-TERMS: tuple[str, ...] = (*SIMPLE_MODES, "left", "right", "front", "behind", "near", "away", "around")
-"""Every navigation term with its own weight vector."""
 
 RELATION_TERMS: frozenset[str] = frozenset(RELATIONS)
 """Terms that are path relations and so need a path landmark."""

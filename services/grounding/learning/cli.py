@@ -10,28 +10,22 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from common.errors import UserError
-from common.scene import default_scene, load_scene
 from common.tolerance import WEIGHTS_ABS, WEIGHTS_REL, differences
-from services.grounding.features import FEATURE_SETS
-from services.grounding.learning.dataset import DATA_FILE, SPLITS, load_examples
-from services.grounding.learning.training import accuracy_with_reference, evaluate, train_weights
-from services.grounding.relations import (
-    DEFAULT_FEATURE_SET,
-    LEARNED_RELATIONS,
-    WEIGHTS_DIR,
-    profile_dir,
-    shipped_weights,
-    weights_from_json,
-    weights_to_json,
-)
+from services.grounding.defaults import DEFAULT_FEATURE_SET, FEATURE_SETS
+from services.grounding.learning.defaults import DATA_FILE, SPLITS
 
 if TYPE_CHECKING:
     from common.commands import Commands
 
 __all__ = ["register"]
 
+# The parsers load nothing heavy (numpy, numba, shapely): `--help` and a wrong flag answer at once; the
+# cores are imported when a command runs.
+
 
 def _teach_target(args: argparse.Namespace) -> Path:
+    from services.grounding.relations import profile_dir
+
     if args.output and args.profile:
         raise UserError("give -o FILE or --profile NAME, not both")
     if args.output:
@@ -42,6 +36,7 @@ def _teach_target(args: argparse.Namespace) -> Path:
 
 
 def _run_teach(args: argparse.Namespace) -> int:
+    from common.scene import default_scene, load_scene
     from services.grounding.learning.teach import TeachSession, render_scene, scene_listing
 
     scene = load_scene(args.scene) if args.scene else default_scene()
@@ -63,6 +58,9 @@ def _run_teach(args: argparse.Namespace) -> int:
 
 
 def _score_table(feature_set: str, weights_text: str, examples: Sequence, reports: Sequence) -> list[str]:
+    from services.grounding.learning.training import accuracy_with_reference, evaluate
+    from services.grounding.relations import LEARNED_RELATIONS, weights_from_json
+
     weights = weights_from_json(weights_text, f"trained {feature_set} weights")
     by_split = {split: [e for e in examples if e.split == split] for split in SPLITS}
     scores = {split: evaluate(weights, items) for split, items in by_split.items() if items}
@@ -104,6 +102,10 @@ def _differences(target: Path, text: str) -> list[str]:
 
 
 def _run_train(args: argparse.Namespace) -> int:
+    from services.grounding.learning.dataset import load_examples
+    from services.grounding.learning.training import train_weights
+    from services.grounding.relations import WEIGHTS_DIR, profile_dir, shipped_weights, weights_to_json
+
     if args.profile:
         folder = profile_dir(args.profile)
         data = Path(args.data) if args.data else folder / "examples.jsonl"

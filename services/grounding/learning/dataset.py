@@ -28,6 +28,7 @@ from typing import Any
 from common.errors import UserError
 from common.scene import Pose, Scene, SceneError, load_scene, parse_scene, scene_to_dict
 from common.tbs import Command, Leaf, TbsError, parse
+from services.grounding.learning.defaults import DATA_FILE, SPLITS
 from services.grounding.relations import LEARNED_RELATIONS, RELATION_ALIASES
 
 __all__ = [
@@ -41,12 +42,6 @@ __all__ = [
     "validate_example",
     "validate_line",
 ]
-
-DATA_FILE = Path(__file__).with_name("data") / "relations.jsonl"
-"""The shipped examples."""
-
-SPLITS = ("train", "heldout")
-"""The splits of a data set: examples trained on, and examples kept for measuring."""
 
 _FIELDS = {"split", "text", "answer", "reference", "ratings", "robot", "teacher", "scene", "seconds"}
 

@@ -9,21 +9,19 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from common.errors import UserError
-from common.scene import Scene, default_scene, default_scene_path, load_scene
 from common.tolerance import WEIGHTS_ABS, WEIGHTS_REL, differences
-from common.world import world_from_scene
-from services.planning.costmap import PlanningConfig
-from services.planning.learning.demonstrations import SPLITS
-from services.planning.modes import TERMS
+from services.planning.defaults import TERMS
+from services.planning.learning.defaults import DEMONSTRATIONS_FILE, SPLITS
 from services.planning.options import add_planner_arguments, planner_from_arguments
 
 if TYPE_CHECKING:
     from common.commands import Commands
+    from common.scene import Scene
 
 __all__ = ["DEMONSTRATIONS_FILE", "register"]
 
-DEMONSTRATIONS_FILE = "demonstrations.json"
-"""Where ``tbsnav demonstrate`` keeps paths by default: in the working folder, never inside the package."""
+# The parsers load nothing heavy (numpy, numba, shapely): `--help` and a wrong flag answer at once; the
+# cores are imported when a command runs.
 
 
 def register(commands: Commands) -> None:
@@ -116,12 +114,15 @@ def _scene_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _scene(args: argparse.Namespace) -> tuple[Scene, str]:
+    from common.scene import default_scene, default_scene_path, load_scene
+
     if args.scene is None:
         return default_scene(), str(default_scene_path())
     return load_scene(args.scene), str(args.scene)
 
 
 def _run_score(args: argparse.Namespace) -> int:
+    from common.world import world_from_scene
     from services.planning.learning.demonstrations import read_path_argument
     from services.planning.learning.score import score_path
 
@@ -148,6 +149,7 @@ def _run_score(args: argparse.Namespace) -> int:
 
 
 def _run_demonstrate(args: argparse.Namespace) -> int:
+    from common.world import world_from_scene
     from services.planning.learning import demonstrate
     from services.planning.learning.demonstrations import read_path_argument, read_typed_path
 
@@ -182,6 +184,7 @@ def _run_demonstrate(args: argparse.Namespace) -> int:
 
 
 def _run_train(args: argparse.Namespace) -> int:
+    from services.planning.costmap import PlanningConfig
     from services.planning.learning.demonstrations import load_demonstrations
     from services.planning.learning.ioc import TrainingConfig
     from services.planning.learning.training import report_table, train_modes, weights_document, write_weights

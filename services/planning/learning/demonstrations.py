@@ -21,6 +21,7 @@ from typing import Any, TextIO
 
 from common.scene import Scene, SceneError, load_scene, parse_scene, scene_to_dict
 from services.planning.errors import PlanningError
+from services.planning.learning.defaults import SPLITS
 from services.planning.modes import RELATION_TERMS, check_term
 
 __all__ = [
@@ -39,9 +40,6 @@ __all__ = [
 
 DEMOS_FORMAT = "tbsnav.demos/1"
 """The ``format`` of a demonstration file."""
-
-SPLITS = ("train", "heldout")
-"""What a demonstration is for: training, or held out for evaluation."""
 
 MAX_PATH_POINTS = 100_000
 """Most points in one demonstrated path."""

@@ -8,7 +8,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from common.errors import UserError
-from common.scene import default_scene, load_scene
 
 if TYPE_CHECKING:
     from common.commands import Commands
@@ -43,6 +42,7 @@ def _commands(args: argparse.Namespace, scene_names: list[str]) -> list[tuple[st
 
 
 def _run_new(args: argparse.Namespace) -> int:
+    from common.scene import default_scene, load_scene
     from services.views.people.study import make_study, write_study
 
     scenes = {}

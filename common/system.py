@@ -66,8 +66,9 @@ class Participant:
     ``module`` is the service's module, whose ``main(argv)`` runs it as
     ``tbsnav COMMAND`` (``command``, by default the name); ``help`` is that
     subcommand's one line in ``tbsnav --help``; ``flags`` the light module whose ``FLAGS``
-    (:class:`common.service_flags.ServiceFlags`) is its command line, read before ``module`` is loaded. An ``optional`` service is
-    started by ``tbsnav up`` only when asked for, and no other service waits for it.
+    (:class:`common.service_flags.ServiceFlags`) is its command line, read before ``module`` is
+    loaded. An ``optional`` service is started by ``tbsnav up`` only when asked for, and no other
+    service waits for it.
     ``watches`` are the liveliness tokens it follows (key names). ``host`` is
     the machine of :data:`HOSTS` it runs on in a two-host deployment (a
     client without one runs on either). ``user`` is the name it logs in with on a secure system: a

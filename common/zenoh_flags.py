@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import argparse
 import os
+from typing import Any
 
 from common.keys import DEFAULT_ROBOT
 from common.system import deploy_path
 
-__all__ = ["DEFAULT_SEARCH_TIMEOUT_S", "add_zenoh_arguments"]
+__all__ = ["DEFAULT_SEARCH_TIMEOUT_S", "add_zenoh_arguments", "endpoints_of"]
 
 DEFAULT_SEARCH_TIMEOUT_S = 930.0
 """How long a client waits for a search's answer (a little longer than the gateway's search deadline)."""
@@ -80,3 +81,11 @@ def add_zenoh_arguments(
         choices=["debug", "info", "warning", "error"],
         help="log level of tbsnav's own messages (default: $TBSNAV_LOG or info)",
     )
+
+
+def endpoints_of(value: Any) -> list[str]:
+    """The endpoints in a configuration's ``connect/endpoints`` or ``listen/endpoints`` (as JSON): a list,
+    or one list per mode (``{"router": [...], "peer": [...]}``)."""
+    if isinstance(value, dict):
+        value = [item for items in value.values() for item in items]
+    return [str(item) for item in value] if isinstance(value, list) else []

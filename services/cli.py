@@ -96,11 +96,11 @@ COMMANDS: dict[str, Entry] = {
     ),
     "up": Entry(
         "start the router and the services, restart any that crash; Ctrl-C stops them",
-        ("services.system.supervisor",),
+        ("services.system.cli",),
     ),
     "demo": Entry(
         "run the whole system on the default scene, chat with it, and draw the last answer",
-        ("services.system.demo",),
+        ("services.system.cli",),
     ),
     "chat": Entry(
         "talk to the robot: type TBS commands (or --send them from a script)", ("services.gateway.cli",)

@@ -16,7 +16,7 @@ import zenoh
 
 from common.secure import SecureFiles, client_settings, secure_endpoint
 from common.system import deploy_path
-from common.zenoh_flags import add_zenoh_arguments
+from common.zenoh_flags import add_zenoh_arguments, endpoints_of
 
 __all__ = [
     "MAX_LOG_LINE_CHARS",
@@ -134,17 +134,6 @@ def connect_description(conf: zenoh.Config) -> str | None:
     return ", ".join(configured_endpoints(conf, "connect/endpoints")) or None
 
 
-def configured_endpoints(conf: zenoh.Config, key: str) -> list[str]:
-    """The endpoints of ``key`` (``connect/endpoints`` or ``listen/endpoints``), of every mode."""
-    try:
-        value = json.loads(conf.get_json(key))
-    except (zenoh.ZError, ValueError):
-        return []
-    if isinstance(value, dict):  # per-mode endpoints: {"router": [...], "peer": [...]}
-        value = [item for items in value.values() for item in items]
-    return [str(item) for item in value] if isinstance(value, list) else []
-
-
 def _session_failure(conf: zenoh.Config, text: str) -> str:
     if "Unable to connect to any of" in text:
         where = ", ".join(configured_endpoints(conf, "connect/endpoints")) or "the configured endpoints"
@@ -204,3 +193,11 @@ def configure_logging(level: str = "info") -> None:
     handler.setFormatter(BoundedFormatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
     logging.basicConfig(level=getattr(logging, level.upper()), handlers=[handler])
     zenoh.init_log_from_env_or("error")
+
+
+def configured_endpoints(conf: zenoh.Config, key: str) -> list[str]:
+    """The endpoints of ``key`` (``connect/endpoints`` or ``listen/endpoints``), of every mode."""
+    try:
+        return endpoints_of(json.loads(conf.get_json(key)))
+    except (zenoh.ZError, ValueError):
+        return []

@@ -17,17 +17,15 @@ from services.system.supervisor import (
     LaunchError,
     Output,
     StartInterrupted,
-    add_launch_arguments,
     client_config,
     router_endpoint,
     service_args_from,
 )
 
 if TYPE_CHECKING:
-    from common.commands import Commands
     from common.messages import CommandReply
 
-__all__ = ["DEMO_SCRIPT", "DemoStep", "register", "run_script"]
+__all__ = ["DEMO_SCRIPT", "DemoStep", "demo", "run_script"]
 
 
 @dataclass(frozen=True)
@@ -129,18 +127,3 @@ def demo(args: argparse.Namespace) -> int:
         output.error("tbsnav demo: unexpected replies:\n  " + "\n  ".join(surprises))
         return 1
     return 0
-
-
-def register(commands: Commands) -> None:
-    """Add ``tbsnav demo``."""
-    parser = commands.add(
-        "demo",
-    )
-    add_launch_arguments(parser, listen_default="a free port of 127.0.0.1")
-    parser.add_argument(
-        "--png",
-        default="out/demo.png",
-        metavar="FILE",
-        help="draw the last answer into FILE (default out/demo.png)",
-    )
-    parser.set_defaults(run=demo)

@@ -8,23 +8,16 @@ from dataclasses import dataclass
 
 import zenoh
 
-from common.bus import apply_secure, configured_endpoints
+from common.bus import apply_secure
 from common.errors import UserError
 from common.keys import DEFAULT_ROBOT
 from common.secure import SecureFiles, client_settings, secure_endpoint
-from common.system import HOSTS, deploy_path, load_system
+from common.system import deploy_path, load_system
+from services.system.cli import DEFAULT_ENDPOINT, file_endpoints
 
-__all__ = ["DEFAULT_ENDPOINT", "Placement", "add_profile_arguments", "placement"]
-
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-"""Where the router of a one-machine system listens (deploy/router.json5) and its services connect."""
+__all__ = ["Placement", "placement"]
 
 _EVERY_INTERFACE = ("0.0.0.0", "[::]", "::")
-
-
-def _file_endpoints(profile: str, key: str) -> list[str]:
-    """The endpoints a profile's router configuration (deploy/PROFILE.json5) lists under ``key``."""
-    return configured_endpoints(zenoh.Config.from_file(str(deploy_path(f"{profile}.json5"))), key)
 
 
 def _loopback(endpoint: str) -> str:
@@ -84,36 +77,6 @@ class Placement:
         return f"talk to it with: tbsnav chat{flags}{'' if robot == DEFAULT_ROBOT else f' --robot {robot}'}"
 
 
-def add_profile_arguments(parser: argparse.ArgumentParser) -> None:
-    """``tbsnav up``'s ``--profile``, ``--robot-router`` and ``--secure``."""
-    hosts = load_system()
-    parser.add_argument(
-        "--profile",
-        choices=HOSTS,
-        help="run one host's share of a two-host system: robot ("
-        + ", ".join(s.name for s in hosts.on_host("robot"))
-        + "; the router listens on every interface, port 7447) or laptop ("
-        + ", ".join(s.name for s in hosts.on_host("laptop"))
-        + "; the router joins the robot's). Default: everything on this machine",
-    )
-    parser.add_argument(
-        "--robot-router",
-        action="append",
-        metavar="ENDPOINT",
-        help="with --profile laptop: the robot's router, which this laptop's router joins (repeatable, one "
-        "per robot; default: deploy/laptop.json5's, "
-        + ", ".join(_file_endpoints("laptop", "connect/endpoints"))
-        + ")",
-    )
-    parser.add_argument(
-        "--secure",
-        metavar="DIR",
-        help="a secure system: TLS only, each process logs in with its own certificate and password from DIR "
-        "(made by deploy/secure/make-certs DIR), and the router lets each do only what deploy/system.toml "
-        "declares for it",
-    )
-
-
 def placement(args: argparse.Namespace) -> Placement:
     """Where ``tbsnav up`` runs what: from ``--profile``, ``-l``/``-e``, ``--robot-router``, ``--secure``.
 
@@ -127,7 +90,7 @@ def placement(args: argparse.Namespace) -> Placement:
         services = None
         router_args: tuple[str, ...] = ()
     else:
-        listen = args.listen or _file_endpoints(profile, "listen/endpoints")[0]
+        listen = args.listen or file_endpoints(profile, "listen/endpoints")[0]
         services = frozenset(s.name for s in load_system().on_host(profile))
         router_args = ("--profile", profile)
     if profile == "laptop":

@@ -26,12 +26,18 @@ from common.bus import open_session
 from common.errors import UserError
 from common.keys import DEFAULT_ROBOT, Keys
 from common.system import deploy_path, load_system
+from services.system.cli import (
+    DEFAULT_CRASH_LIMIT,
+    DEFAULT_CRASH_WINDOW_S,
+    DEFAULT_ENDPOINT,
+    add_launch_arguments,
+)
 from services.system.output import Announce, LogFollower, Output, tail
-from services.system.profiles import DEFAULT_ENDPOINT, add_profile_arguments, placement
+from services.system.profiles import placement
 from services.system.spawner import Spawner, child_setup
 
 if TYPE_CHECKING:
-    from common.commands import Commands
+    pass
 
 __all__ = [
     "DEFAULT_ENDPOINT",
@@ -42,7 +48,6 @@ __all__ = [
     "StartInterrupted",
     "add_launch_arguments",
     "client_config",
-    "register",
     "router_endpoint",
     "service_args_from",
     "tail",
@@ -76,8 +81,8 @@ class RestartPolicy:
     ``limit=1`` never restarts.
     """
 
-    limit: int = 5
-    window_s: float = 30.0
+    limit: int = DEFAULT_CRASH_LIMIT
+    window_s: float = DEFAULT_CRASH_WINDOW_S
     first_delay_s: float = 0.2
     max_delay_s: float = 5.0
 
@@ -434,54 +439,6 @@ def service_args_from(items: Sequence[str], scene: str | None, sensed: bool) -> 
     return extra
 
 
-def add_launch_arguments(parser: argparse.ArgumentParser, listen_default: str = DEFAULT_ENDPOINT) -> None:
-    """Flags shared by ``tbsnav up`` and ``tbsnav demo``: where the router is, the robot, the scene, logs.
-
-    ``-l/--listen ENDPOINT`` starts the router there (``listen_default`` says
-    where by default, in words); ``-e/--connect ENDPOINT`` joins a router
-    already listening there instead, as Zenoh's own flags read.
-    """
-    router = parser.add_mutually_exclusive_group()
-    router.add_argument(
-        "-l",
-        "--listen",
-        metavar="ENDPOINT",
-        help=f"start the router listening on ENDPOINT (default {listen_default})",
-    )
-    router.add_argument(
-        "-e",
-        "--connect",
-        metavar="ENDPOINT",
-        help="join the router already listening on ENDPOINT instead of starting one",
-    )
-    parser.add_argument(
-        "--robot",
-        default=DEFAULT_ROBOT,
-        metavar="ID",
-        help=f"robot id in key expressions (default {DEFAULT_ROBOT})",
-    )
-    parser.add_argument(
-        "--scene", metavar="FILE", help="scene file for perception (default: the embedded default scene)"
-    )
-    parser.add_argument(
-        "--sensed",
-        action="store_true",
-        help="perceive by a simulated LADAR scan instead of reading the scene as it is",
-    )
-    parser.add_argument(
-        "--with",
-        dest="service_flags",
-        action="append",
-        default=[],
-        metavar="SERVICE=FLAG",
-        help="pass FLAG to SERVICE, e.g. --with gateway=--deadline=2 (repeatable)",
-    )
-    parser.add_argument(
-        "--log-dir", default="out/logs", metavar="DIR", help="where each process logs (default out/logs)"
-    )
-    parser.set_defaults(handles_stop_signals=True)
-
-
 def router_endpoint(args: argparse.Namespace, default: str = DEFAULT_ENDPOINT) -> tuple[str, bool]:
     """Where the router is and whether to start it, from ``-l``/``-e`` (see :func:`add_launch_arguments`)."""
     if args.connect is not None:
@@ -558,61 +515,3 @@ def up(args: argparse.Namespace) -> int:
     output(f"tbsnav up: stopped; the logs are in {log_dir}")
     output.close()
     return code
-
-
-def register(commands: Commands) -> None:
-    """Add ``tbsnav up``."""
-    parser = commands.add(
-        "up",
-        description="Start the whole system as separate processes, each once the previous one is alive; "
-        "restart a process that exits (with a growing pause, giving up on a crash loop); stop them in "
-        "reverse order on Ctrl-C, SIGTERM, SIGHUP or a closed output. No process outlives tbsnav up.",
-    )
-    add_launch_arguments(parser)
-    add_profile_arguments(parser)
-    parser.add_argument(
-        "--follow", action="store_true", help="show every process's log lines here, prefixed by its name"
-    )
-    parser.add_argument(
-        "--record",
-        metavar="DIR",
-        help="also record every sample of the run into a new MCAP file in DIR: the recorder starts "
-        "before the other services and stops after them, so that it sees everything",
-    )
-    parser.add_argument(
-        "--ros2",
-        action="store_true",
-        help="also run the ROS 2 bridge (`tbsnav ros2`, the ros2 extra), last; its ROS arguments go with "
-        "--with ros2=--ros-args --with ros2=-r --with ros2=__ns:=/r1",
-    )
-    defaults = RestartPolicy()
-    parser.add_argument(
-        "--crash-limit",
-        type=_positive_int,
-        default=defaults.limit,
-        metavar="N",
-        help=f"stop restarting a process after N exits within --crash-window (default {defaults.limit}; "
-        "1: never restart)",
-    )
-    parser.add_argument(
-        "--crash-window",
-        type=_positive_float,
-        default=defaults.window_s,
-        metavar="S",
-        help=f"seconds over which exits are counted (default {defaults.window_s:g})",
-    )
-    parser.set_defaults(run=up)
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected at least 1, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return value

@@ -125,47 +125,67 @@ def test_only_a_service_that_asks_at_start_has_a_start_timeout(capsys):
     assert "unrecognized arguments: --start-timeout 5" in capsys.readouterr().err
 
 
-HEAVY = ("numpy", "numba", "shapely", "zenoh", "scipy")
+HEAVY = ("numpy", "numba", "scipy", "shapely", "zenoh", "matplotlib", "rclpy", "msgspec")
 """What a parser must not load: help and a wrong flag answer at once (the speed is measured in bench/)."""
 
-LIGHT_PARSERS = [
-    ("parse",),
-    ("ground",),
-    ("plan",),
-    ("search",),
-    ("chat",),
-    ("console",),
-    ("foxglove",),
-    ("replay",),
-    ("deploy",),
-    ("deploy", "share"),
-    ("recording", "info"),
-]
-"""The subcommands whose parsers load none of :data:`HEAVY` (the others still do; see docs/testing.md)."""
+LOADS_FOR_HELP = {("up",): {"zenoh"}}
+"""What a ``--help`` may load all the same, and why: ``up --help`` names the robot routers that
+deploy/laptop.json5 lists, which Zenoh reads (JSON5); its wrong flag loads nothing."""
 
 _LOADED = """
+import json
+import os
 import sys
+
 from services.cli import main
-try:
-    main(sys.argv[1:])
-except SystemExit:
-    pass
-print(" ".join(name for name in {heavy!r} if name in sys.modules))
+
+heavy, lines = json.loads(sys.argv[1])
+for line in lines:
+    for ending in ("--help", "--no-such-flag"):
+        read, write = os.pipe()
+        if os.fork() == 0:  # a process of its own, loaded with what the parent loaded: services.cli only
+            quiet = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(quiet, 1)
+            os.dup2(quiet, 2)
+            try:
+                code = main([*line, ending])
+            except SystemExit as exit:
+                code = exit.code
+            loaded = sorted(name for name in heavy if name in sys.modules)
+            os.write(write, json.dumps([line, ending, code, loaded]).encode())
+            os._exit(0)
+        os.close(write)
+        with os.fdopen(read) as answer:
+            print(answer.read(), flush=True)
+        os.wait()
 """
 
 
-@pytest.mark.parametrize("line", LIGHT_PARSERS, ids=" ".join)
-@pytest.mark.parametrize("ending", [["--help"], ["--no-such-flag"]], ids=["help", "bad flag"])
-def test_help_and_a_wrong_flag_load_nothing_heavy(line, ending):
+def test_help_and_a_wrong_flag_of_every_subcommand_load_nothing_heavy():
+    """Each ``tbsnav LINE --help`` and ``tbsnav LINE --no-such-flag``, in a process of its own forked from
+    one that loaded only the table of subcommands: it exits 0 (help) or 2 (a usage error) and none of
+    :data:`HEAVY` was imported."""
+    import json
     import subprocess
     import sys
 
     from support import REPO
 
-    code = _LOADED.format(heavy=HEAVY)
+    lines = command_lines()
     result = subprocess.run(
-        [sys.executable, "-c", code, *line, *ending], cwd=REPO, capture_output=True, text=True, check=False
+        [sys.executable, "-c", _LOADED, json.dumps([HEAVY, lines])],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=600,
     )
-    loaded = result.stdout.strip().splitlines()[-1] if result.stdout.strip() else ""
-    assert not set(loaded.split()) & set(HEAVY), f"tbsnav {' '.join(line)} {ending[0]} loads {loaded}"
-    assert ending == ["--help"] or "error:" in result.stderr.splitlines()[-1]
+    assert result.returncode == 0, result.stderr[-2000:]
+    answers = [json.loads(text) for text in result.stdout.splitlines()]
+    assert len(answers) == 2 * len(lines) and len(lines) > 35
+    wrong = []
+    for line, ending, code, loaded in answers:
+        allowed = LOADS_FOR_HELP.get(tuple(line), set()) if ending == "--help" else set()
+        if code != (0 if ending == "--help" else 2) or set(loaded) - allowed:
+            wrong.append(f"tbsnav {' '.join(line)} {ending}: exit {code}, loads {', '.join(loaded)}")
+    assert wrong == [], "\n".join(wrong)

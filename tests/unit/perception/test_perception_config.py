@@ -12,12 +12,12 @@ from services.perception.config import (
     SENSOR_FORMAT,
     SensorConfig,
     SensorConfigError,
-    add_sensor_arguments,
     default_sensor_config_path,
     load_sensor_config,
     parse_sensor_config,
     sensor_config_from_arguments,
 )
+from services.perception.flags import add_sensor_arguments
 
 pytestmark = pytest.mark.unit
 

@@ -11,29 +11,15 @@ import sys
 from pathlib import Path
 
 from bench.harness import measure, table, write_section
+from services.cli import entries
 
 REPO = Path(__file__).resolve().parents[1]
 
 GOAL_S = 0.3
 """The most a person should wait for help or for a wrong flag's message."""
 
-LINES = [
-    (),
-    ("parse",),
-    ("ground",),
-    ("plan",),
-    ("search",),
-    ("perceive",),
-    ("score-path",),
-    ("teach",),
-    ("chat",),
-    ("console",),
-    ("up",),
-    ("recording", "info"),
-    ("grounding",),
-    ("planning",),
-]
-"""Subcommands timed: the list, the offline commands, clients, the recorder and two services."""
+LINES = [(), *((name,) for name in entries()), ("recording", "info"), ("train", "relations")]
+"""Subcommands timed: the list, every subcommand of ``tbsnav --help`` (the services too) and two nested."""
 
 
 def _run(*argv: str) -> None:
@@ -41,13 +27,16 @@ def _run(*argv: str) -> None:
 
 
 def run() -> str:
-    """Time each ``--help`` (median of several fresh processes), write the results.md section, return it."""
+    """Time each ``--help`` and wrong flag (medians of fresh processes), write the section, return it."""
     rows = [measure("peer: python -c pass", lambda: _run("-c", "pass"), warmup=1, repeat=7)]
     for line in LINES:
-        name = "tbsnav " + " ".join([*line, "--help"])
-        rows.append(
-            measure(name, lambda line=line: _run("-m", "services.cli", *line, "--help"), warmup=1, repeat=7)
-        )
+        for ending in ("--help", "--no-such-flag"):
+            name = "tbsnav " + " ".join([*line, ending])
+            rows.append(
+                measure(
+                    name, lambda line=line, e=ending: _run("-m", "services.cli", *line, e), warmup=1, repeat=5
+                )
+            )
     over = [m.name for m in rows[1:] if m.median > GOAL_S]
     body = "\n".join(
         [

@@ -146,7 +146,9 @@ class Service(Node):
     # -- entry point hooks (argparse stays in service_main) --
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        """Add the service's own command-line flags; none by default."""
+        """Add the service's own command-line flags: its :attr:`flags`' when it has them; none by default."""
+        if cls.flags is not None:
+            cls.flags.add_arguments(parser)
 
     @classmethod
     def check_installed(cls) -> None:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from common.errors import UserError
 from common.tbs import parse
@@ -17,8 +17,9 @@ from services.planning.options import add_planner_arguments, planner_from_argume
 
 if TYPE_CHECKING:
     from common.commands import Commands
+    from common.tbs import Command
     from services.executive.drive import DriveOutcome, DriveProgress
-    from services.executive.search import SearchOutcome, SearchProgress
+    from services.executive.search import SearchOutcome, SearchProgress, SimulatedRobot
 
 # The parser loads nothing heavy: `--help` and a wrong flag answer at once; the search core loads when
 # a search runs.
@@ -56,34 +57,6 @@ def _steps(text: str) -> int:
     return value
 
 
-def _run_drive(args: argparse.Namespace) -> int:
-    from services.executive.drive import DriveConfig, run_command
-    from services.executive.search import SearchConfig, SimulatedRobot
-    from services.grounding.relations import resolve_weights
-    from services.perception.sensing import Perceiver
-
-    scene = scene_from_arguments(args)
-    command = parse(args.text)
-    config = DriveConfig(search=SearchConfig(max_steps=args.max_steps))
-    robot = SimulatedRobot(Perceiver(scene, sensed=True, seed=args.seed))
-
-    def tell(progress: DriveProgress) -> None:
-        if not args.json:
-            print(progress.message, flush=True)
-
-    outcome = run_command(
-        command,
-        robot,
-        planner=planner_from_arguments(args),
-        config=config,
-        settings=settings_from_arguments(args),
-        weights=resolve_weights(args.profile, args.feature_set),
-        on_progress=tell,
-    )
-    print(json.dumps(outcome.summary()) if args.json else format_drive(outcome))
-    return 0
-
-
 def _thinned(points: Sequence[tuple[float, float]], most: int = 12) -> list[tuple[float, float]]:
     """At most about ``most`` of the points, evenly picked, the last one always among them."""
     step = max(1, math.ceil(len(points) / most))
@@ -91,31 +64,54 @@ def _thinned(points: Sequence[tuple[float, float]], most: int = 12) -> list[tupl
     return kept if kept[-1] == points[-1] else [*kept, points[-1]]
 
 
-def _run_search(args: argparse.Namespace) -> int:
-    from services.executive.search import SearchConfig, SimulatedRobot, run_search
+def _simulated(args: argparse.Namespace) -> tuple[Command, SimulatedRobot, dict[str, Any]]:
+    """The command, the robot simulated in the scene, and the cores the flags ask for, as ``search`` and
+    ``drive`` both run them."""
+    from services.executive.search import SimulatedRobot
     from services.grounding.relations import resolve_weights
     from services.perception.sensing import Perceiver
 
     scene = scene_from_arguments(args)
     command = parse(args.text)
-    if command.action != "search":
-        raise UserError(f"'{args.text}' is a {command.action} command; tbsnav search runs search commands")
-    config = SearchConfig(max_steps=args.max_steps)
     robot = SimulatedRobot(Perceiver(scene, sensed=True, seed=args.seed))
+    cores = {
+        "planner": planner_from_arguments(args),
+        "settings": settings_from_arguments(args),
+        "weights": resolve_weights(args.profile, args.feature_set),
+    }
+    return command, robot, cores
 
-    def tell(progress: SearchProgress) -> None:
+
+def _progress_printer(args: argparse.Namespace) -> Callable[[DriveProgress | SearchProgress], None]:
+    """Each progress line as it comes, unless the answer is to be one JSON object."""
+
+    def tell(progress: DriveProgress | SearchProgress) -> None:
         if not args.json:
             print(progress.message, flush=True)
 
+    return tell
+
+
+def _run_drive(args: argparse.Namespace) -> int:
+    from services.executive.drive import DriveConfig, run_command
+    from services.executive.search import SearchConfig
+
+    command, robot, cores = _simulated(args)
+    config = DriveConfig(search=SearchConfig(max_steps=args.max_steps))
+    outcome = run_command(command, robot, config=config, on_progress=_progress_printer(args), **cores)
+    print(json.dumps(outcome.summary()) if args.json else format_drive(outcome))
+    return 0
+
+
+def _run_search(args: argparse.Namespace) -> int:
+    from services.executive.search import SearchConfig, run_search
+
+    command, robot, cores = _simulated(args)
+    if command.action != "search":
+        raise UserError(f"'{args.text}' is a {command.action} command; tbsnav search runs search commands")
+    config = SearchConfig(max_steps=args.max_steps)
     outcome = run_search(
-        command,
-        robot,
-        planner=planner_from_arguments(args),
-        config=config,
-        settings=settings_from_arguments(args),
-        weights=resolve_weights(args.profile, args.feature_set),
-        strategy=args.strategy,
-        on_progress=tell,
+        command, robot, config=config, strategy=args.strategy, on_progress=_progress_printer(args), **cores
     )
     print(json.dumps(outcome.summary()) if args.json else format_search(outcome))
     return 0

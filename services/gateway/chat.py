@@ -145,7 +145,10 @@ def format_reply(reply: messages.CommandReply) -> str:
     path = reply.path
     if status == "ok" and path is not None and path.waypoints:
         points = path.waypoints
-        lines.append(f"  path: {len(points)} waypoints from {_point(points[0])} to {_point(points[-1])}")
+        if len(points) == 1:  # already there: a path of one point goes nowhere
+            lines.append(f"  path: 1 waypoint, at {_point(points[0])}")
+        else:
+            lines.append(f"  path: {len(points)} waypoints from {_point(points[0])} to {_point(points[-1])}")
     if status == "ok" and reply.candidates:
         others = ", ".join(f"{c.id} ({c.probability:.2f})" for c in reply.candidates)
         lines.append(f"  next candidates: {others}")

@@ -94,3 +94,15 @@ def test_a_prompt_follows_every_line_printed_while_it_waits_and_no_progress_foll
     assert screen[answer + 1] == PROMPT, screen
     assert screen[screen.index("  step 1 of s1") + 1] == PROMPT, screen
     assert "  step 2 of s1" not in screen, screen
+
+
+def test_a_reply_says_how_many_waypoints_in_words_that_agree_with_the_count():
+    from services.gateway.chat import format_reply
+
+    def reply(points: list[tuple[float, float]]) -> messages.CommandReply:
+        path = messages.PathSummary(waypoints=points, length_m=0.0, cost=0.0)
+        return messages.command_reply("gateway", "ok", "Navigating.", path=path)
+
+    assert "path: 1 waypoint, at (10.0, 0.0)" in format_reply(reply([(10.0, 0.0)]))
+    many = format_reply(reply([(10.0, 0.0), (10.0, 5.0)]))
+    assert "path: 2 waypoints from (10.0, 0.0) to (10.0, 5.0)" in many

@@ -40,8 +40,10 @@ RUNS = {
             "Navigate to Car behind of Grass and right of Grass",
         ),
     ),
+    # Perception senses, but each command is grounded and planned once, not driven in the loop: the
+    # recorded-traffic tests replay grounding's and planning's traffic, which a driven command does not pass.
     "sensed.mcap": Run(
-        ("--sensed",),
+        ("--with", "perception=--sensed"),
         (
             "Navigate quickly to the building left of the traffic cone",
             "Navigate to the car not near the building",

@@ -172,6 +172,11 @@ class Keys:
         return f"{self.prefix}/scan"
 
     @property
+    def objects(self) -> str:
+        """LabelledObjects: a real robot's labelled objects, from the ROS 2 bridge to perception."""
+        return f"{self.prefix}/objects"
+
+    @property
     def command(self) -> str:
         """Command: a parsed TBS command with its id, from the gateway."""
         return f"{self.prefix}/command"

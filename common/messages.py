@@ -40,6 +40,7 @@ __all__ = [
     "GatewayRequest",
     "Grounding",
     "JointEntry",
+    "LabelledObjects",
     "LaserReturns",
     "Message",
     "PathCostReply",
@@ -357,6 +358,20 @@ class LaserReturns(_Stamped, tag=schemas.LASER_RETURNS, kw_only=True):
     points: Annotated[
         list[Point],
         msgspec.Meta(max_length=100_000, description="The returns' positions: at most 100,000 a scan."),
+    ]
+
+
+class LabelledObjects(_Stamped, tag=schemas.LABELLED_OBJECTS, kw_only=True):
+    """Every object a real robot's own semantic perception labels now, with footprint and label distribution.
+
+    The ROS 2 bridge keeps them from ``tbsnav/objects`` (a ``visualization_msgs/MarkerArray``, one marker per
+    object) and sends the whole set each time it changes; perception run with ``--scans`` puts them into its
+    world in place of the laser's tracks they overlap. An empty list: the robot labels nothing now.
+    """
+
+    objects: Annotated[
+        list[WorldObject],
+        msgspec.Meta(max_length=MAX_OBJECTS, description="At most 1,000 objects (a world's limit)."),
     ]
 
 
@@ -768,6 +783,7 @@ RECORDS: dict[str, type[Message]] = {
         RobotPose,
         DriveRequest,
         LaserReturns,
+        LabelledObjects,
         CommandRequest,
         GatewayRequest,
         Command,

@@ -23,6 +23,7 @@ __all__ = [
     "DRIVE_REQUEST",
     "GATEWAY_REQUEST",
     "GROUNDING",
+    "LABELLED_OBJECTS",
     "LASER_RETURNS",
     "PATH_COST_REPLY",
     "PATH_COST_REQUEST",
@@ -48,6 +49,8 @@ DRIVE_REQUEST = "tbsnav.DriveRequest/1"
 """Move the simulated robot along waypoints."""
 LASER_RETURNS = "tbsnav.LaserReturns/1"
 """One laser scan's returns in the map frame, from a real robot's laser (the ROS 2 bridge)."""
+LABELLED_OBJECTS = "tbsnav.LabelledObjects/1"
+"""The objects a real robot's own perception labels, with label distributions (the ROS 2 bridge)."""
 COMMAND_REQUEST = "tbsnav.CommandRequest/1"
 """The gateway query's request: TBS text and client (C4)."""
 GATEWAY_REQUEST = "tbsnav.GatewayRequest/1"

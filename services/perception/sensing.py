@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import shapely
 
 from common.errors import UserError
-from common.geometry import convex_envelope
-from common.scene import MAX_OBJECTS, Pose, Scene, SceneObject, pose_problem
+from common.geometry import convex_envelope, to_shapely
+from common.scene import MAX_OBJECTS, Pose, Scene, SceneError, SceneObject, check_objects, pose_problem
 from common.world import World
 from services.perception.classifier import Classifier, default_classifier
 from services.perception.clustering import cluster_points
@@ -96,9 +97,15 @@ class Sensing:
 
 
 class ScanTracking(Sensing):
-    """A real laser's returns, clustered and tracked as the simulated LADAR's are (the same clustering and
-    tracker): the world lists the scene's terrain, then a track per object seen. A real return carries no
-    class, so every track is unknown until something names it."""
+    """A real robot's perception: its laser's returns, clustered and tracked as the simulated LADAR's are
+    (the same clustering and tracker), and the objects its own semantic perception labels.
+
+    The world lists the scene's terrain, then the labelled objects, then a track per object seen that no
+    labelled object overlaps: a labelled object and a track touching it are one object, of which the
+    labeller knows what it is (and its whole footprint), the laser only a side. A real return carries no
+    class, so the other tracks are unknown. Tracks are kept whole underneath, so a track reappears with its
+    id when the labelled object over it goes.
+    """
 
     def __init__(self, scene: Scene, config: SensorConfig) -> None:  # no beams simulated: no scene segments
         self.config = config
@@ -106,6 +113,28 @@ class ScanTracking(Sensing):
         self.classifier = config.classifier or default_classifier()
         prefix = free_id_prefix([o.id for o in scene.objects])
         self.tracker = Tracker(len(self.classifier.labels), 1, config.tracking, prefix)
+        self.labelled: tuple[SceneObject, ...] = ()
+        self._labelled_shapes = shapely.STRtree([])
+
+    def label(self, objects: tuple[SceneObject, ...]) -> None:
+        """The robot's labelled objects now (checked by the caller), in place of the last ones."""
+        self.labelled = objects
+        self._labelled_shapes = shapely.STRtree([to_shapely(o.points) for o in objects])
+
+    def objects(self) -> tuple[SceneObject, ...]:
+        """The terrain as given, the labelled objects, then every track no labelled object overlaps."""
+        terrain = tuple(SceneObject(o.id, o.polygon, dict(o.labels)) for o in self.terrain)
+        tracks = self.tracker.tracks
+        if self.labelled and tracks:
+            shapes = [shapely.Polygon(track.polygon) for track in tracks]
+            covered = set(self._labelled_shapes.query(shapes, predicate="intersects")[0].tolist())
+            tracks = [track for k, track in enumerate(tracks) if k not in covered]
+        kept = tracks[: max(0, MAX_OBJECTS - len(terrain) - len(self.labelled))]
+        return (
+            terrain
+            + self.labelled
+            + tuple(SceneObject(track.id, _rounded_polygon(track.polygon), {}) for track in kept)
+        )
 
     def take(self, points: np.ndarray) -> None:
         """Cluster one scan's returns (map-frame points) and merge them into the tracks."""
@@ -184,6 +213,34 @@ class Perceiver:
         if objects == self.world.objects:
             return False
         self.world = World(objects, self._bounds, self.world.seq + 1, "sensed")
+        return True
+
+    def take_objects(self, objects: Sequence[Any]) -> bool:
+        """Take the robot's labelled objects now (each with ``id``, ``polygon`` and ``labels``, as a
+        :class:`common.messages.WorldObject`), in place of the last ones; returns whether the world changed.
+
+        Only with ``scans``. Refused (:class:`common.scene.SceneError` naming ``objects[i]`` and the fault,
+        the last ones kept): what a world refuses (a polygon that crosses itself or lies outside the
+        bounds, label names, a repeated id, too many), and an id that is the scene's terrain's.
+        """
+        if self._scans is None:
+            return False
+        parsed = check_objects(objects, self._bounds)
+        terrain = {o.id for o in self._scans.terrain}
+        for i, obj in enumerate(parsed.objects):
+            if obj.id in terrain:
+                raise SceneError(
+                    f"objects[{i}].id", f"{obj.id!r} is the id of the scene's terrain; give another"
+                )
+        if len(terrain) + len(parsed.objects) > MAX_OBJECTS:
+            raise SceneError(
+                "objects", f"with the terrain, more than the {MAX_OBJECTS} objects a world may have"
+            )
+        self._scans.label(parsed.objects)
+        objects_now = self._scans.objects()
+        if objects_now == self.world.objects:
+            return False
+        self.world = World(objects_now, self._bounds, self.world.seq + 1, "sensed")
         return True
 
     @property

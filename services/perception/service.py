@@ -12,6 +12,7 @@ import zenoh
 from common import messages
 from common.bus import Responder, Service, service_main
 from common.keys import Keys
+from common.scene import SceneError
 from common.world import pose_from_message, pose_to_message, world_to_message
 from services.perception.options import add_perception_arguments, perceiver_from_arguments
 from services.perception.sensing import Perceiver, PoseError
@@ -72,8 +73,8 @@ class PerceptionService(Service):
         parser.add_argument(
             "--scans",
             action="store_true",
-            help="the world from a real laser's scans (the ROS 2 bridge's): tracks of what it sees, unknown, "
-            "beside the scene's terrain, instead of the scene's objects",
+            help="the world from a real robot (the ROS 2 bridge's): the objects its perception labels, and "
+            "tracks of what its laser sees, unknown, beside the scene's terrain (not the scene's objects)",
         )
         parser.add_argument(
             "--drive-period",
@@ -97,6 +98,7 @@ class PerceptionService(Service):
         self.subscribe("pose_set", self.on_pose_set)
         self.subscribe("drive", self.on_drive)
         self.subscribe("scan", self.on_scan)
+        self.subscribe("objects", self.on_objects)
         self.answer("world", self.on_world_query)
         self.answer("pose", self.on_pose_query)
         if self.rate_hz > 0:
@@ -144,6 +146,27 @@ class PerceptionService(Service):
                 )
             return
         if self.perceiver.take_scan(message.points):
+            self._publish(world=True)
+
+    def on_objects(self, message: messages.LabelledObjects) -> None:
+        """Take the robot's labelled objects (with ``--scans``); refused (reported, the last kept) when a
+        world could not hold them."""
+        if not self.perceiver.takes_scans:
+            self.stats["labelled objects ignored"] += 1
+            if self.stats["labelled objects ignored"] == 1:
+                self.log.info(
+                    "labelled objects arrive on %s; run perception with --scans to take them",
+                    self.keys.objects,
+                )
+            return
+        try:
+            changed = self.perceiver.take_objects(message.objects)
+        except SceneError as error:
+            self.report(
+                "malformed", f"labelled objects refused, the last ones kept: {error}", key=self.keys.objects
+            )
+            return
+        if changed:
             self._publish(world=True)
 
     def on_world_query(self, request: None, responder: Responder) -> messages.WorldModel:

@@ -1,7 +1,9 @@
 """The ROS 2 bridge (``tbsnav ros2``): a client of the system on the bus and a ROS 2 node on the robot.
 
 In from ROS: ``odom`` becomes the robot's pose (published to perception as ``pose_set``), ``scan``
-is checked and handed to perception, ``tbsnav/command`` goes to the gateway as the chat's lines do.
+is checked and handed to perception, so are the labelled objects of ``tbsnav/objects`` (a MarkerArray,
+one marker per object: the robot's own semantic perception), ``tbsnav/command`` goes to the gateway
+as the chat's lines do.
 Out to ROS: ``tbsnav/reply`` (the reply as JSON), ``goal_pose`` and ``tbsnav/path`` of an ok reply,
 ``tbsnav/world`` (markers of the world and of the last answer). Topic names are relative, so that
 ``--ros-args -r __ns:=/r1`` puts them all under a robot's namespace. rclpy runs its executor on a thread
@@ -31,9 +33,19 @@ from common import codec, messages
 from common.bus import Service, service_main
 from common.keys import Keys
 from common.ros2 import DEFAULT_FRAME, goal_pose_message, path_message, world_markers
-from common.scene import Pose
+from common.scene import MAX_VERTICES, Pose
 from common.world import LatestWorld, WorldError, pose_record, pose_to_message
-from services.ros2.convert import InputError, ScanGeometry, check_command, odometry_pose, scan_points
+from services.ros2.convert import (
+    MAX_OBJECT_MARKERS,
+    InputError,
+    LabelledObject,
+    ObjectMarker,
+    ScanGeometry,
+    apply_object_markers,
+    check_command,
+    odometry_pose,
+    scan_points,
+)
 
 __all__ = ["DEFAULT_SILENCE_S", "Ros2Bridge", "main", "ros_environment"]
 
@@ -52,6 +64,7 @@ COMMAND_QUEUE = 16
 TOPICS = {
     "odom": "odom",
     "scan": "scan",
+    "objects": "tbsnav/objects",
     "command": "tbsnav/command",
     "reply": "tbsnav/reply",
     "goal_pose": "goal_pose",
@@ -139,6 +152,8 @@ class Ros2Bridge(Service):
         self.scans = 0
         self._scans_logged = 0
         self.scan_points = 0
+        self.labelled: dict[tuple[str, int], LabelledObject] = {}
+        self._labelled_taken = False
         self._commands: queue.Queue[str | None] = queue.Queue(maxsize=COMMAND_QUEUE)
         self._command_thread: threading.Thread | None = None
         self._spin_thread: threading.Thread | None = None
@@ -213,10 +228,12 @@ class Ros2Bridge(Service):
         """pose_set out; the world in; the gateway asked; the pose and silence timers; the ROS node."""
         self.pose_out = self.publisher("pose_set")
         self.scan_out = self.publisher("scan")
+        self.objects_out = self.publisher("objects")
         self.subscribe("world", self.on_world)
         self.every(1.0 / self.pose_rate_hz, self.send_pose)
         self.every(min(0.5, self.silence_s / 2), self.check_silence)
         self.every(1.0, self.log_scans)
+        self.every(1.0, self.send_objects)  # again each second: a perception that restarted gets them too
         self._ros = _RosSide(self)
 
     def on_start(self) -> None:
@@ -319,6 +336,31 @@ class Ros2Bridge(Service):
             )
         )
 
+    def on_object_markers(self, markers: list[ObjectMarker]) -> None:
+        """Apply a ``tbsnav/objects`` MarkerArray to the robot's labelled objects and hand them all to
+        perception; refused whole (logged, reported, the objects as they were) at its first bad marker."""
+        try:
+            labelled = apply_object_markers(self.labelled, markers, self.frame)
+        except InputError as error:
+            self.report("malformed", f"labelled objects refused: {error}", key=TOPICS["objects"])
+            return
+        changed = labelled != self.labelled or not self._labelled_taken
+        self.labelled, self._labelled_taken = labelled, True
+        if changed:
+            self.send_objects()
+
+    def send_objects(self) -> None:
+        """The robot's labelled objects, all of them, to perception (once some marker array was taken)."""
+        if not self._labelled_taken:
+            return
+        objects = [
+            messages.WorldObject(id=o.id, polygon=[list(p) for p in o.polygon], labels=o.labels)
+            for o in self.labelled.values()
+        ]
+        self.objects_out.put(
+            messages.LabelledObjects(stamp_ns=codec.now_ns(), source=self.name, objects=objects)
+        )
+
     # -- commands (on the command thread) --
     def offer_command(self, text: str) -> None:
         """A ``tbsnav/command`` message (ROS's thread): queued for the gateway, or refused with a reply."""
@@ -402,6 +444,7 @@ class _RosSide:
         self.world_out = node.create_publisher(MarkerArray, TOPICS["world"], latched)
         node.create_subscription(Odometry, TOPICS["odom"], self._on_odometry, qos_profile_sensor_data)
         node.create_subscription(LaserScan, TOPICS["scan"], self._on_scan, qos_profile_sensor_data)
+        node.create_subscription(MarkerArray, TOPICS["objects"], self._on_objects, reliable)
         node.create_subscription(String, TOPICS["command"], self._on_command, reliable)
         self._names = {name: node.resolve_topic_name(topic) for name, topic in TOPICS.items()}
         bridge.log.info("ROS 2 node %s: %s", node.get_fully_qualified_name(), json.dumps(self._names))
@@ -440,6 +483,25 @@ class _RosSide:
         ranges = np.asarray(message.ranges, dtype=np.float64)
         count = len(message.intensities)
         self.bridge.hand_on(lambda: self.bridge.on_scan(geometry, ranges, count), "scan", self._names["scan"])
+
+    def _on_objects(self, message: Any) -> None:
+        # One more marker, or point, than the limits is copied at most: the core refuses the array then.
+        markers = [
+            ObjectMarker(
+                m.header.frame_id,
+                m.ns,
+                m.id,
+                m.type,
+                m.action,
+                (m.pose.position.x, m.pose.position.y, m.pose.position.z),
+                (m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w),
+                (m.scale.x, m.scale.y, m.scale.z),
+                tuple((p.x, p.y) for p in m.points[: MAX_VERTICES + 1]),
+                m.text,
+            )
+            for m in message.markers[: MAX_OBJECT_MARKERS + 1]
+        ]
+        self.bridge.hand_on(lambda: self.bridge.on_object_markers(markers), "objects", self._names["objects"])
 
     def _on_command(self, message: Any) -> None:
         self.bridge.offer_command(message.data)

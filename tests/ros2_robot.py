@@ -9,6 +9,9 @@ made by the project's simulated LADAR in the default scene, both at its pose; it
 - ``{"bad_odom": [x, y, z, qx, qy, qz, qw]}``: publish one odometry of these (possibly absurd) values;
 - ``{"scan": true}`` / ``false``: publish scans at 10 Hz or stop; ``{"bad_scan": true}``: one scan whose
   ranges disagree with its angles;
+- ``{"objects": [MARKER, ...]}``: publish one ``visualization_msgs/MarkerArray`` on ``tbsnav/objects`` (the
+  robot's own labelled objects), each MARKER a dict of ``ns``, ``id``, ``type``, ``action``, ``points``
+  (``[[x, y], ...]``), ``text``, and optionally ``frame`` (default ``map``), ``position``, ``scale``;
 - ``{"send": TEXT}``: publish TEXT on ``tbsnav/command``;
 - ``{"quit": true}``.
 
@@ -27,13 +30,13 @@ import time
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import String
-from visualization_msgs.msg import MarkerArray
+from visualization_msgs.msg import Marker, MarkerArray
 
 from common.scene import Pose, default_scene
 from services.perception.lidar import LidarConfig, beam_angles, cast_rays, segments_from_polygons
@@ -63,6 +66,7 @@ class Robot:
         self.odom_out = self.node.create_publisher(Odometry, "odom", qos_profile_sensor_data)
         self.scan_out = self.node.create_publisher(LaserScan, "scan", qos_profile_sensor_data)
         self.command_out = self.node.create_publisher(String, "tbsnav/command", reliable)
+        self.objects_out = self.node.create_publisher(MarkerArray, "tbsnav/objects", reliable)
         self.node.create_subscription(String, "tbsnav/reply", self.on_reply, reliable)
         self.node.create_subscription(PoseStamped, "goal_pose", self.on_goal, reliable)
         self.node.create_subscription(Path, "tbsnav/path", self.on_path, latched)
@@ -114,6 +118,27 @@ class Robot:
         if self.scanning and self.pose is not None:
             self.scan_out.publish(self.laser_scan(self.pose))
 
+    def marker(self, fields: dict) -> Marker:
+        message = Marker(ns=fields["ns"], id=fields["id"], type=fields["type"], action=fields["action"])
+        message.text = fields.get("text", "")
+        message.header.frame_id = fields.get("frame", "map")
+        points, (px, py), scale = (
+            fields.get("points", []),
+            fields.get("position", (0, 0)),
+            fields.get("scale", (0, 0)),
+        )
+        message.header.stamp = self.node.get_clock().now().to_msg()
+        message.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in points]
+        message.pose.position.x, message.pose.position.y = float(px), float(py)
+        message.scale.x, message.scale.y, message.scale.z = float(scale[0]), float(scale[1]), 1.0
+        return message
+
+    def wait_for_bridge(self, publisher) -> None:
+        """A volatile topic delivers only to subscriptions already matched: wait for the bridge's."""
+        deadline = time.monotonic() + 30
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+
     # -- in --
     def on_reply(self, message: String) -> None:
         say(reply=json.loads(message.data))
@@ -142,11 +167,11 @@ class Robot:
             message = self.laser_scan(self.pose or Pose(10.0, 0.0, 1.5708))
             message.ranges = message.ranges[:-10]
             self.scan_out.publish(message)
+        elif "objects" in order:
+            self.wait_for_bridge(self.objects_out)
+            self.objects_out.publish(MarkerArray(markers=[self.marker(m) for m in order["objects"]]))
         elif "send" in order:
-            # A volatile topic delivers only to subscriptions already matched: wait for the bridge's.
-            deadline = time.monotonic() + 30
-            while self.command_out.get_subscription_count() == 0 and time.monotonic() < deadline:
-                time.sleep(0.05)
+            self.wait_for_bridge(self.command_out)
             self.command_out.publish(String(data=order["send"]))
         elif "quit" in order:
             return False

@@ -215,33 +215,42 @@ class Perceiver:
         self.world = World(objects, self._bounds, self.world.seq + 1, "sensed")
         return True
 
-    def take_objects(self, objects: Sequence[Any]) -> bool:
+    def take_objects(self, objects: Sequence[Any]) -> tuple[bool, tuple[str, ...]]:
         """Take the robot's labelled objects now (each with ``id``, ``polygon`` and ``labels``, as a
-        :class:`common.messages.WorldObject`), in place of the last ones; returns whether the world changed.
+        :class:`common.messages.WorldObject`), in place of the last ones.
 
-        Only with ``scans``. Refused (:class:`common.scene.SceneError` naming ``objects[i]`` and the fault,
-        the last ones kept): what a world refuses (a polygon that crosses itself or lies outside the
-        bounds, label names, a repeated id, too many), and an id that is the scene's terrain's.
+        Returns whether the world changed, and why each object left out was (``objects[i]...: reason``):
+        what a world refuses (a polygon that crosses itself or lies outside the bounds, label names, a
+        repeated id), an id of the scene's terrain, more objects than a world holds. One object refused
+        leaves the others in: the bridge sends every object each time, so one bad one must not hide the
+        rest. Only with ``scans``; otherwise nothing is taken.
         """
         if self._scans is None:
-            return False
-        parsed = check_objects(objects, self._bounds)
-        terrain = {o.id for o in self._scans.terrain}
-        for i, obj in enumerate(parsed.objects):
-            if obj.id in terrain:
-                raise SceneError(
-                    f"objects[{i}].id", f"{obj.id!r} is the id of the scene's terrain; give another"
-                )
-        if len(terrain) + len(parsed.objects) > MAX_OBJECTS:
-            raise SceneError(
-                "objects", f"with the terrain, more than the {MAX_OBJECTS} objects a world may have"
-            )
-        self._scans.label(parsed.objects)
+            return False, ()
+        taken: list[SceneObject] = []
+        problems: list[str] = []
+        ids = {o.id for o in self._scans.terrain}
+        room = MAX_OBJECTS - len(ids)
+        for i, obj in enumerate(objects):
+            where = f"objects[{i}]"
+            try:
+                (checked,) = check_objects([obj], self._bounds).objects
+            except SceneError as error:
+                problems.append(f"{where}{error.path.removeprefix('objects[0]')}: {error.reason}")
+                continue
+            if checked.id in ids:
+                problems.append(f"{where}.id: {checked.id!r} is already the id of the terrain or an object")
+            elif len(taken) >= room:
+                problems.append(f"{where}: more than the {MAX_OBJECTS} objects a world may have")
+            else:
+                ids.add(checked.id)
+                taken.append(checked)
+        self._scans.label(tuple(taken))
         objects_now = self._scans.objects()
         if objects_now == self.world.objects:
-            return False
+            return False, tuple(problems)
         self.world = World(objects_now, self._bounds, self.world.seq + 1, "sensed")
-        return True
+        return True, tuple(problems)
 
     @property
     def driving(self) -> bool:

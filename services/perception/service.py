@@ -12,7 +12,6 @@ import zenoh
 from common import messages
 from common.bus import Responder, Service, service_main
 from common.keys import Keys
-from common.scene import SceneError
 from common.world import pose_from_message, pose_to_message, world_to_message
 from services.perception.options import add_perception_arguments, perceiver_from_arguments
 from services.perception.sensing import Perceiver, PoseError
@@ -57,6 +56,7 @@ class PerceptionService(Service):
         self.rate_hz = rate_hz
         self.drive_period_s = drive_period_s
         self._last_step = time.monotonic()
+        self._objects_refused: tuple[str, ...] = ()
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -149,8 +149,8 @@ class PerceptionService(Service):
             self._publish(world=True)
 
     def on_objects(self, message: messages.LabelledObjects) -> None:
-        """Take the robot's labelled objects (with ``--scans``); refused (reported, the last kept) when a
-        world could not hold them."""
+        """Take the robot's labelled objects (with ``--scans``); those a world could not hold are left out
+        and reported."""
         if not self.perceiver.takes_scans:
             self.stats["labelled objects ignored"] += 1
             if self.stats["labelled objects ignored"] == 1:
@@ -159,13 +159,15 @@ class PerceptionService(Service):
                     self.keys.objects,
                 )
             return
-        try:
-            changed = self.perceiver.take_objects(message.objects)
-        except SceneError as error:
+        changed, problems = self.perceiver.take_objects(message.objects)
+        if problems and problems != self._objects_refused:  # the bridge resends each second: say it once
             self.report(
-                "malformed", f"labelled objects refused, the last ones kept: {error}", key=self.keys.objects
+                "malformed",
+                f"labelled objects left out ({len(problems)} of {len(message.objects)}): "
+                + "; ".join(problems),
+                key=self.keys.objects,
             )
-            return
+        self._objects_refused = problems
         if changed:
             self._publish(world=True)
 

@@ -1,8 +1,9 @@
 """The ROS 2 bridge end to end: ``tbsnav up --ros2`` and a ROS 2 robot in a process of its own (rclpy).
 
-The robot publishes ``/odom`` and ``/scan`` (the project's simulated LADAR in the default scene) and talks
-on ``/tbsnav/command``; the bridge answers on ``/tbsnav/reply``, ``/goal_pose``, ``/tbsnav/path`` and
-``/tbsnav/world``. Each test module runs in a DDS domain of its own, discovery kept on this machine.
+The robot publishes ``/odom``, ``/scan`` (the project's simulated LADAR in the default scene) and labelled
+objects on ``/tbsnav/objects``, and talks on ``/tbsnav/command``; the bridge answers on ``/tbsnav/reply``,
+``/goal_pose``, ``/tbsnav/path`` and ``/tbsnav/world``. Each test module runs in a DDS domain of its own,
+discovery kept on this machine.
 """
 
 from __future__ import annotations
@@ -228,5 +229,84 @@ def test_perception_tracks_the_robots_real_scans(domain, tmp_path):
         assert all(o.labels == {} for o in seen)  # a real return carries no class
     finally:
         scanner.stop()
+        code, out = system.stop()
+    assert code == 0, out
+
+
+LINE_STRIP, CUBE, ADD, DELETE = 4, 1, 0, 2
+"""visualization_msgs/Marker's constants."""
+
+
+def test_the_robots_labelled_objects_replace_the_tracks_they_cover_and_commands_ground_to_them(
+    domain, tmp_path
+):
+    # perception --scans: the robot's laser gives tracks, unknown; its own semantic perception labels objects
+    # on tbsnav/objects (a MarkerArray: a footprint, ns/id, the label distribution as JSON text).
+    system = start_system(tmp_path, "--ros2", "--with", "perception=--scans", env=domain)
+    robot = RosRobot(domain)
+    keys = Keys(system.robot)
+    car = next(o for o in default_scene().objects if o.id == "14")  # the car 8 m ahead, in front of the grass
+    labelled_car = {
+        "ns": "detector",
+        "id": 14,
+        "type": LINE_STRIP,
+        "action": ADD,
+        "points": [list(p) for p in car.points],
+        "text": '{"Car": 0.9, "Person": 0.1}',
+    }
+    try:
+        with zenoh.open(client_config(system.endpoint)) as session:
+            client = system.client(session)
+            bridge_errors = Inbox(session, keys.error("ros2"), messages.ServiceError)
+            perception_errors = Inbox(session, keys.error("perception"), messages.ServiceError)
+            robot.order(odom=list(ODOMETRY))
+            wait_until(lambda: abs(client.pose().y - ODOMETRY[1]) < 1e-9, 30, "perception at the odometry")
+            robot.order(scan=True)
+
+            def tracks():
+                found = [o for o in client.world().objects if o.id.startswith("t")]
+                return found if len(found) >= 5 else None
+
+            seen = wait_until(tracks, 60, "tracks of the robot's scans")
+            footprint = to_shapely(car.points)
+            assert any(
+                to_shapely(o.points).intersects(footprint) for o in seen
+            )  # the laser sees the car's side
+            # Bad input first: refused, naming the field, nothing crashes.
+            robot.order(objects=[{**labelled_car, "text": '{"Car": 0.9, "Person": 0.7}'}])
+            refused = bridge_errors.next(lambda e: "labelled objects" in e.message)
+            assert "markers[0].text: probabilities sum to 1.6, more than 1" in refused.message
+            robot.order(objects=[{**labelled_car, "points": [[0, 0], [1, 1]]}])
+            assert (
+                "markers[0].points: 2 distinct points"
+                in bridge_errors.next(lambda e: "labelled" in e.message).message
+            )
+            robot.order(
+                objects=[{**labelled_car, "id": 99, "type": CUBE, "position": [5000, 5000], "scale": [2, 2]}]
+            )
+            outside = perception_errors.next(lambda e: "labelled objects left out" in e.message)
+            assert "(1 of 1): objects[0].polygon: " in outside.message and "outside" in outside.message
+            # The next good one: the car, labelled, in place of the tracks of its side (the other one gone).
+            robot.order(objects=[{**labelled_car, "id": 99, "action": DELETE}, labelled_car])
+
+            def labelled():
+                world = client.world()
+                return world if any(o.id == "detector/14" for o in world.objects) else None
+
+            world = wait_until(labelled, 30, "the labelled car in perception's world")
+            mine = next(o for o in world.objects if o.id == "detector/14")
+            assert mine.labels == pytest.approx({"Car": 0.9, "Person": 0.1})
+            others = [o for o in world.objects if o.id.startswith("t")]
+            assert others and not any(to_shapely(o.points).intersects(footprint) for o in others)
+            robot.order(send="navigate to the car")
+            reply = robot.reply()
+            assert reply["status"] == "ok" and reply["goal"]["id"] == "detector/14", reply
+            # DELETE: the robot no longer labels it; the laser's track of it is back.
+            robot.order(objects=[{**labelled_car, "action": DELETE}])
+            wait_until(lambda: labelled() is None, 30, "the labelled car gone")
+            robot.order(scan=False)
+        assert "Traceback" not in system.log("ros2") and "Traceback" not in system.log("perception")
+    finally:
+        robot.stop()
         code, out = system.stop()
     assert code == 0, out

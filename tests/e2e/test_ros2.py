@@ -237,11 +237,11 @@ LINE_STRIP, CUBE, ADD, DELETE = 4, 1, 0, 2
 """visualization_msgs/Marker's constants."""
 
 
-def test_the_robots_labelled_objects_replace_the_tracks_they_cover_and_commands_ground_to_them(
-    domain, tmp_path
-):
+def test_the_robots_labelled_objects_replace_the_tracks_they_cover_and_commands_ground_to_them(tmp_path):
     # perception --scans: the robot's laser gives tracks, unknown; its own semantic perception labels objects
-    # on tbsnav/objects (a MarkerArray: a footprint, ns/id, the label distribution as JSON text).
+    # on tbsnav/objects (a MarkerArray: a footprint, ns/id, the label distribution as JSON text). A domain of
+    # its own: the module's system, still up, would answer this robot's commands too.
+    domain = ros_domain()
     system = start_system(tmp_path, "--ros2", "--with", "perception=--scans", env=domain)
     robot = RosRobot(domain)
     keys = Keys(system.robot)

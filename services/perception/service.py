@@ -164,7 +164,8 @@ class PerceptionService(Service):
             self.report(
                 "malformed",
                 f"labelled objects left out ({len(problems)} of {len(message.objects)}): "
-                + "; ".join(problems),
+                + "; ".join(problems[:5])
+                + (f"; and {len(problems) - 5} more" if len(problems) > 5 else ""),
                 key=self.keys.objects,
             )
         self._objects_refused = problems

@@ -167,6 +167,9 @@ MAX_LABEL_TEXT = 10_000
 MAX_LABELS = 1000
 """Most labels in one object's distribution (a world's limit)."""
 
+MAX_ID_CHARS = 128
+"""Longest object id (``ns/id``) a world takes."""
+
 # visualization_msgs/Marker's constants (its .msg file).
 CUBE, CYLINDER, LINE_STRIP = 1, 3, 4
 ADD, DELETE, DELETEALL = 0, 2, 3
@@ -338,6 +341,10 @@ def apply_object_markers(
         if marker.type not in _FOOTPRINT_TYPES:
             raise InputError(
                 f"{where}.type", f"{marker.type}; a footprint is a LINE_STRIP (4), CUBE (1) or CYLINDER (3)"
+            )
+        if len(object_id(marker.ns, marker.id)) > MAX_ID_CHARS:
+            raise InputError(
+                f"{where}.ns", f"{len(marker.ns)} characters; an object's ns/id has at most {MAX_ID_CHARS}"
             )
         polygon = _footprint(marker, where)
         labels = label_distribution(marker.text, f"{where}.text")

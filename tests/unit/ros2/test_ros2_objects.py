@@ -11,6 +11,7 @@ import shapely
 from hypothesis import given
 from hypothesis import strategies as st
 
+from common import codec, messages
 from common.ros2 import quaternion_of_yaw
 from services.ros2.convert import (
     ADD,
@@ -120,6 +121,7 @@ def test_labels_are_canonical_and_normalised_and_empty_is_unknown():
         (strip(text='{"Car": 0}'), "markers[0].text", "sum to 0"),
         (strip(text='{"": 1}'), "markers[0].text.", "not a label name"),
         (strip(text="x" * 10_001), "markers[0].text", "10,001 characters"),
+        (strip(ns="d" * 130), "markers[0].ns", "at most 128"),
         (strip(frame="base_link"), "markers[0].header.frame_id", "'base_link', expected 'map'"),
         (strip(type=9), "markers[0].type", "LINE_STRIP (4), CUBE (1) or CYLINDER (3)"),
         (strip(action=1), "markers[0].action", "ADD (0), DELETE (2) or DELETEALL (3)"),
@@ -184,3 +186,7 @@ def test_any_marker_is_an_object_with_a_simple_footprint_or_refused(points, posi
     (obj,) = objects.values()
     shape = shapely.Polygon(obj.polygon)
     assert shape.is_valid and shape.area > 0 and all(math.isfinite(v) for p in obj.polygon for v in p)
+    # What the bridge then sends, perception's decoder takes.
+    record = messages.WorldObject(id=obj.id, polygon=[list(p) for p in obj.polygon], labels=obj.labels)
+    sent = messages.LabelledObjects(stamp_ns=1, source="ros2", objects=[record])
+    assert codec.decode(codec.encode(sent)).objects[0].id == obj.id

@@ -93,8 +93,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scans",
         action="store_true",
-        help="the world from a real laser's scans (the ROS 2 bridge's): tracks of what it sees, unknown, "
-        "beside the scene's terrain, instead of the scene's objects",
+        help="the world from a real robot (the ROS 2 bridge's): the objects its perception labels, and "
+        "tracks of what its laser sees, unknown, beside the scene's terrain (not the scene's objects)",
     )
     parser.add_argument(
         "--drive-period",

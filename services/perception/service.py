@@ -53,6 +53,7 @@ class PerceptionService(Service):
         self.rate_hz = rate_hz
         self.drive_period_s = drive_period_s
         self._last_step = time.monotonic()
+        self._objects_refused: tuple[str, ...] = ()
 
     @classmethod
     def from_arguments(cls, session: zenoh.Session, keys: Keys, args: argparse.Namespace) -> Self:
@@ -68,6 +69,7 @@ class PerceptionService(Service):
         self.subscribe("pose_set", self.on_pose_set)
         self.subscribe("drive", self.on_drive)
         self.subscribe("scan", self.on_scan)
+        self.subscribe("objects", self.on_objects)
         self.answer("world", self.on_world_query)
         self.answer("pose", self.on_pose_query)
         if self.rate_hz > 0:
@@ -115,6 +117,30 @@ class PerceptionService(Service):
                 )
             return
         if self.perceiver.take_scan(message.points):
+            self._publish(world=True)
+
+    def on_objects(self, message: messages.LabelledObjects) -> None:
+        """Take the robot's labelled objects (with ``--scans``); those a world could not hold are left out
+        and reported."""
+        if not self.perceiver.takes_scans:
+            self.stats["labelled objects ignored"] += 1
+            if self.stats["labelled objects ignored"] == 1:
+                self.log.info(
+                    "labelled objects arrive on %s; run perception with --scans to take them",
+                    self.keys.objects,
+                )
+            return
+        changed, problems = self.perceiver.take_objects(message.objects)
+        if problems and problems != self._objects_refused:  # the bridge resends each second: say it once
+            self.report(
+                "malformed",
+                f"labelled objects left out ({len(problems)} of {len(message.objects)}): "
+                + "; ".join(problems[:5])
+                + (f"; and {len(problems) - 5} more" if len(problems) > 5 else ""),
+                key=self.keys.objects,
+            )
+        self._objects_refused = problems
+        if changed:
             self._publish(world=True)
 
     def on_world_query(self, request: None, responder: Responder) -> messages.WorldModel:

@@ -355,10 +355,12 @@ def run_command(
             if first is not None and first.goal.id != result.goal.id:
                 kept = f"; {_named(command, first.goal.id)} was the first guess"
             verb = "observing" if command.action == "observe" else "reached"
+            # An observe says what its view takes in, as one planned at once does.
+            view = f": {vantage.reason}" if command.action == "observe" else ""
             return ending(
                 "reached",
                 f"{verb} {_named(command, result.goal.id)}{', ' + where if where else ''}, "
-                f"p = {result.goal.probability:.2f}, after {path_length(waypoints):.0f} m{kept}",
+                f"p = {result.goal.probability:.2f}, after {path_length(waypoints):.0f} m{kept}{view}",
                 reached=True,
             )
         if steps >= config.search.max_steps:

@@ -65,12 +65,14 @@ SEARCH_MS = 180_000
 @pytest.fixture(scope="module")
 def actions_console_url(tmp_path_factory) -> Iterator[str]:
     """`tbsnav console` against a system of its own on the person scene, sensed by the simulated LADAR,
-    the executive driving at 5 m/s."""
+    the executive driving at 5 m/s. Perception senses, but navigate and observe are planned once (not
+    `--sensed`, which drives them in the loop): the page draws an observe's view from planning's."""
     running = start_system(
         tmp_path_factory.mktemp("console-actions"),
         "--scene",
         str(ACTIONS_SCENE),
-        "--sensed",
+        "--with",
+        "perception=--sensed",
         "--with",
         "executive=--speed=5",
     )

@@ -21,12 +21,17 @@ CONVERSATION = (
 
 
 def recorded(system) -> dict[str, list]:
-    """The recording so far (the recorder flushes a chunk a second), decoded, by key."""
+    """The recording so far, decoded, by key. The recorder keeps every sample byte for byte, the refused
+    ones too (the fault tests on the shared system send poses no service takes): those are left out here."""
     by_key: dict[str, list] = {}
     for sample in read_samples(system.recording()):
         if sample.schema is not None:
             record = messages.record_type(sample.schema)
-            by_key.setdefault(sample.key, []).append(codec.decode(sample.payload, record))
+            try:
+                decoded = codec.decode(sample.payload, record)
+            except codec.MessageError:
+                continue
+            by_key.setdefault(sample.key, []).append(decoded)
     return by_key
 
 

@@ -437,6 +437,17 @@ def _python_s_own_start(err: str) -> bool:
 
 
 def test_tbsnav_up_stopped_at_any_moment_of_its_start_exits_cleanly(tmp_path):
+    # Each `up` starts with SIGINT at its default, as a terminal's foreground job does: a suite run as a
+    # background job of a shell has it ignored, children inherit that through exec, and a signal in their
+    # first milliseconds would be lost. A caught signal is reset to the default in a child.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _stop_up_at_every_moment_of_its_start(tmp_path)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _stop_up_at_every_moment_of_its_start(tmp_path) -> None:
     assert (Path(sysconfig.get_path("purelib")) / "00-tbsnav-hold-signals.pth").exists(), "make install"
     outcomes: list[tuple[float, int | None, str]] = []
     for step in range(40):

@@ -205,8 +205,10 @@ def test_chat_session_slash_commands(system, session, tmp_path):
     chat = ChatSession(system.client(session), output=printed.append, draw_scene=draw_world_png)
     assert chat.handle("/help") and "/scene" in printed[-1]
     assert chat.handle("/scene")
-    listing = printed[-1].splitlines()
+    # The objects, one a line, then where the robot is.
+    listing = printed[-2].splitlines()
     assert listing[0].startswith("18 objects") and len(listing) == 19
+    assert printed[-1].startswith("robot at (10.0, 0.0), facing 90°"), printed[-1]
     assert any(line.split()[0] == "12" and "unknown" in line for line in listing[1:])
     picture = tmp_path / "scene.png"
     assert chat.handle(f"/scene {picture}")

@@ -74,7 +74,7 @@ def test_each_host_runs_its_share_and_a_command_flows_end_to_end(deployment):
     assert reply["status"] == "ok" and reply["path"]["waypoints"], reply
 
 
-def test_a_cut_link_times_out_naming_the_robot_s_services_and_the_restored_link_works_unrestarted(deployment):
+def test_a_cut_link_is_answered_at_once_naming_the_robot_s_services_and_the_restored_link_works(deployment):
     pids_before = {p.process.pid for p in deployment.hosts.processes}
     deployment.probe.wait("back", RECOVERY_S)
     assert deployment.chat.send(COMMAND)["status"] == "ok"
@@ -84,7 +84,8 @@ def test_a_cut_link_times_out_naming_the_robot_s_services_and_the_restored_link_
         sent = time.monotonic()
         reply = deployment.chat.send(COMMAND, timeout=CUT_REPLY_S)
         assert time.monotonic() - sent < CUT_REPLY_S
-        assert reply["status"] == "timeout", reply
+        # The gateway sees the robot's services' tokens gone, so it says so at once instead of waiting.
+        assert reply["status"] == "error", reply
         # Every service of the robot is out of the laptop's sight, and named so.
         on_robot = {service.name for service in load_system().on_host("robot") if not service.optional}
         assert {"perception", "planning"} <= on_robot

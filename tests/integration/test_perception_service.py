@@ -67,6 +67,14 @@ def test_world_is_published_at_the_rate_and_answered_as_a_query(session_factory,
     poses = Inbox(observer, keys.pose, messages.RobotPose)
     perceiver = Perceiver(default_scene())
     with serve(session_factory(), keys, perceiver, rate_hz=20.0):
+        # The query needs the router to know perception's queryable; its token, declared last, reaching
+        # another session through the router says the router has both (a query sent earlier ended
+        # unanswered in 1 ms on a loaded machine).
+        wait_until(
+            lambda: list(observer.liveliness().get(keys.alive("perception"), timeout=1.0)),
+            timeout=30,
+            what="perception's token at the router",
+        )
         reply = client.asker("world").ask(timeout=5.0)
         expected = world_to_message(perceiver.world, source="perception")
         assert codec.own_fields(reply) == codec.own_fields(expected)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import pytest
 import shapely
@@ -108,6 +109,8 @@ def test_observe_looks_first_then_ends_where_it_sees_the_goal(planner):
     outcome, robot = drive(planner, HIDDEN, "observe the person behind the building")
     assert outcome.ended == "reached" and outcome.message.startswith("observing person "), outcome.message
     assert 0.5 < math.dist(robot.sense().pose.xy, PERSON) <= 4.5
+    # What the view takes in, as an observe planned at once says it.
+    assert re.search(r"sees \d+% of person \S+'s outline from \d+\.\d m", outcome.message), outcome.message
 
 
 def test_the_step_budget_and_cancelling_end_the_command_clearly(planner):

@@ -4,34 +4,21 @@ so that help and a wrong flag answer at once; the launcher (supervisor.py) is lo
 from __future__ import annotations
 
 import argparse
-import json
 from typing import TYPE_CHECKING, Any
 
 from common.keys import DEFAULT_ROBOT
-from common.system import HOSTS, deploy_path, load_system
-from common.zenoh_flags import endpoints_of
+from common.system import HOSTS, load_system
+from services.system.defaults import (
+    DEFAULT_CRASH_LIMIT,
+    DEFAULT_CRASH_WINDOW_S,
+    DEFAULT_ENDPOINT,
+    file_endpoints,
+)
 
 if TYPE_CHECKING:
     from common.commands import Commands
 
-__all__ = [
-    "DEFAULT_CRASH_LIMIT",
-    "DEFAULT_CRASH_WINDOW_S",
-    "DEFAULT_ENDPOINT",
-    "add_launch_arguments",
-    "add_profile_arguments",
-    "file_endpoints",
-    "register",
-]
-
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-"""Where the router of a one-machine system listens (deploy/router.json5) and its services connect."""
-
-DEFAULT_CRASH_LIMIT = 5
-"""Exits within the crash window after which a process is left stopped (a crash loop)."""
-
-DEFAULT_CRASH_WINDOW_S = 30.0
-"""Seconds over which a process's exits are counted."""
+__all__ = ["add_launch_arguments", "add_profile_arguments", "register"]
 
 
 def register(commands: Commands) -> None:
@@ -50,18 +37,6 @@ def _run_demo(args: argparse.Namespace) -> int:
     from services.system.demo import demo
 
     return demo(args)
-
-
-def file_endpoints(profile: str, key: str) -> list[str]:
-    """The endpoints a profile's router configuration (deploy/PROFILE.json5) lists under ``key``; Zenoh,
-    which reads JSON5, is loaded only now."""
-    import zenoh
-
-    conf = zenoh.Config.from_file(str(deploy_path(f"{profile}.json5")))
-    try:
-        return endpoints_of(json.loads(conf.get_json(key)))
-    except (zenoh.ZError, ValueError):
-        return []
 
 
 class _LaptopRouters(str):

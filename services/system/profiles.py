@@ -13,7 +13,7 @@ from common.errors import UserError
 from common.keys import DEFAULT_ROBOT
 from common.secure import SecureFiles, client_settings, secure_endpoint
 from common.system import deploy_path, load_system
-from services.system.cli import DEFAULT_ENDPOINT, file_endpoints
+from services.system.defaults import DEFAULT_ENDPOINT, file_endpoints
 
 __all__ = ["Placement", "placement"]
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from enum import Enum
 from pathlib import Path
-from typing import IO, TYPE_CHECKING
+from typing import IO
 
 import zenoh
 
@@ -26,18 +26,10 @@ from common.bus import open_session
 from common.errors import UserError
 from common.keys import DEFAULT_ROBOT, Keys
 from common.system import deploy_path, load_system
-from services.system.cli import (
-    DEFAULT_CRASH_LIMIT,
-    DEFAULT_CRASH_WINDOW_S,
-    DEFAULT_ENDPOINT,
-    add_launch_arguments,
-)
+from services.system.defaults import DEFAULT_CRASH_LIMIT, DEFAULT_CRASH_WINDOW_S, DEFAULT_ENDPOINT
 from services.system.output import Announce, LogFollower, Output, tail
 from services.system.profiles import placement
 from services.system.spawner import Spawner, child_setup
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = [
     "DEFAULT_ENDPOINT",
@@ -46,7 +38,6 @@ __all__ = [
     "Output",
     "RestartPolicy",
     "StartInterrupted",
-    "add_launch_arguments",
     "client_config",
     "router_endpoint",
     "service_args_from",

@@ -80,7 +80,9 @@ def test_tail_shows_the_last_lines_bounded(tmp_path):
 def launch_flags(*argv: str):
     import argparse
 
-    from services.system.supervisor import DEFAULT_ENDPOINT, add_launch_arguments, router_endpoint
+    from services.system.cli import add_launch_arguments
+    from services.system.defaults import DEFAULT_ENDPOINT
+    from services.system.supervisor import router_endpoint
 
     parser = argparse.ArgumentParser()
     add_launch_arguments(parser)

@@ -17,7 +17,6 @@ import argparse
 import importlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from importlib import metadata
 
 from common import stopping
 from common.commands import Commands
@@ -158,10 +157,24 @@ def entries() -> dict[str, Entry]:
 
 def version() -> str:
     """The installed distribution's version (``unknown`` when tbsnav runs from a bare checkout)."""
+    from importlib import metadata  # read when asked: it costs every other command ~35 ms at start
+
     try:
         return metadata.version("tbsnav")
     except metadata.PackageNotFoundError:
         return "unknown"
+
+
+class _PrintVersion(argparse.Action):
+    """``--version``: the version, looked up only when asked for."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: object) -> None:
+        super().__init__(option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, nargs=0)
+        self.help = "show the version and exit"
+
+    def __call__(self, parser: argparse.ArgumentParser, *_args: object, **_kwargs: object) -> None:
+        print(f"tbsnav {version()}")
+        parser.exit()
 
 
 def build(wanted: str | None = None) -> argparse.ArgumentParser:
@@ -173,7 +186,7 @@ def build(wanted: str | None = None) -> argparse.ArgumentParser:
         "foxglove, replay) find the system with -e ENDPOINT (the router to join, default "
         "tcp/127.0.0.1:7447), -c FILE (a Zenoh configuration) and --robot ID.",
     )
-    parser.add_argument("--version", action="version", version=f"tbsnav {version()}")
+    parser.add_argument("--version", action=_PrintVersion)
     subparsers = parser.add_subparsers(dest="subcommand", metavar="COMMAND")
     table = entries()
     commands = Commands(subparsers, {name: entry.help for name, entry in table.items()}, wanted)

@@ -31,7 +31,19 @@ from common.tbs.errors import (
     TbsError,
     TbsSyntaxError,
 )
-from common.tbs.parser import is_search, parse
+
+_PARSER_NAMES = ("is_search", "parse")
+
+
+def __getattr__(name: str) -> object:
+    # The parser loads lark and its grammar (about 70 ms): only a program that parses pays for it, not
+    # every command-line's flags that name the language's words.
+    if name in _PARSER_NAMES:
+        from common.tbs import parser
+
+        return getattr(parser, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "ACTIONS",

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import TYPE_CHECKING
 
-from common.tbs import command_to_json, parse, to_text
+from common.tbs import command_to_json, to_text
 
 if TYPE_CHECKING:
     from common.commands import Commands
@@ -14,6 +14,8 @@ if TYPE_CHECKING:
 
 def run_parse(args: argparse.Namespace) -> int:
     """Print the canonical text of the command, or its AST as JSON with ``--json``."""
+    from common.tbs import parse  # the parser loads lark: only when a command is parsed
+
     command = parse(args.text)
     print(json.dumps(command_to_json(command)) if args.json else to_text(command))
     return 0

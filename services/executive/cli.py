@@ -10,7 +10,6 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from common.errors import UserError
-from common.tbs import parse
 from services.executive.options import DEFAULT_MAX_STEPS, MAX_DRIVE_STEPS, STRATEGIES
 from services.grounding.options import add_command_arguments, scene_from_arguments, settings_from_arguments
 from services.planning.options import add_planner_arguments, planner_from_arguments
@@ -67,6 +66,7 @@ def _thinned(points: Sequence[tuple[float, float]], most: int = 12) -> list[tupl
 def _simulated(args: argparse.Namespace) -> tuple[Command, SimulatedRobot, dict[str, Any]]:
     """The command, the robot simulated in the scene, and the cores the flags ask for, as ``search`` and
     ``drive`` both run them."""
+    from common.tbs import parse
     from services.executive.search import SimulatedRobot
     from services.grounding.relations import resolve_weights
     from services.perception.sensing import Perceiver

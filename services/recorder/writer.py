@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from collections.abc import Iterable, Mapping
@@ -9,7 +10,6 @@ from dataclasses import dataclass
 from datetime import datetime
 from enum import StrEnum
 from importlib import resources
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import IO, Any, Protocol
 
@@ -200,14 +200,14 @@ def _stream_envelope(payload: bytes) -> tuple[Any, Any]:
     raise msgpack.ExtraData(None, b"")  # reported as not msgpack, as the whole unpack would
 
 
+@functools.cache
 def _library() -> str:
+    from importlib.metadata import PackageNotFoundError, version  # when a file is made, not at import
+
     try:
         return f"tbsnav-recorder/{version('tbsnav')}"
     except PackageNotFoundError:  # running from a checkout that is not installed
         return "tbsnav-recorder"
-
-
-_LIBRARY = _library()
 
 
 def schema_bytes(schema: str) -> bytes:
@@ -305,7 +305,7 @@ class RecordingWriter:
         self._chunk_started_ns: int | None = None
         self._chunk_size = 0
         self._finished = False
-        self._mcap.start(profile=PROFILE, library=_LIBRARY)
+        self._mcap.start(profile=PROFILE, library=_library())
         self._mcap.add_metadata(RECORDING_METADATA, {"started_ns": str(self.started_ns), **(metadata or {})})
         # On disk at once: a recorder killed before its first chunk still leaves an MCAP file.
         self._out.flush()

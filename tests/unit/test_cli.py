@@ -125,7 +125,7 @@ def test_only_a_service_that_asks_at_start_has_a_start_timeout(capsys):
     assert "unrecognized arguments: --start-timeout 5" in capsys.readouterr().err
 
 
-HEAVY = ("numpy", "numba", "scipy", "shapely", "zenoh", "matplotlib", "rclpy", "msgspec")
+HEAVY = ("numpy", "numba", "scipy", "shapely", "zenoh", "matplotlib", "rclpy", "msgspec", "lark")
 """What a parser must not load: help and a wrong flag answer at once (the speed is measured in bench/)."""
 
 LOADS_FOR_HELP = {("up",): {"zenoh"}}

@@ -502,19 +502,23 @@ class Conversation:
             return None
         in_the_loop = command.action == "search" or self.settings.in_the_loop
         needed = (EXECUTIVE_SERVICE,) if in_the_loop else COMMAND_SERVICES
-        gone = [name for name in self.not_alive() if name in needed]
+        missing = list(self.not_alive())
+        gone = [name for name in missing if name in needed]
         if not gone:
             return None
         names = " and ".join(gone)
+        # The others gone too are named: several at once is what a cut link to the robot looks like.
+        others = [name for name in missing if name not in gone]
+        also = f" (also not alive: {', '.join(others)})" if others else ""
         message = (
-            f"{names} {'is' if len(gone) == 1 else 'are'} not alive (no liveliness token), so this command "
-            f"cannot be answered; is `tbsnav up` running, and did {names} crash? (`tbsnav status`)"
+            f"{names} {'is' if len(gone) == 1 else 'are'} not alive (no liveliness token){also}, so this "
+            f"command cannot be answered; is `tbsnav up` running, and did {names} crash? (`tbsnav status`)"
         )
         reply = msgspec.structs.replace(
             self.refusal(command_id, message, text, command),
             stage=gone[0],
-            missing_services=gone,
-            missing_services_at_send=gone,
+            missing_services=missing,
+            missing_services_at_send=missing,
         )
         self.log.warning("command %s answered at once: %s", command_id, message)
         return self._answered_at_once(reply)

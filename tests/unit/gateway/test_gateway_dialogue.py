@@ -704,6 +704,9 @@ def test_a_command_needing_a_service_known_not_alive_is_answered_at_once_naming_
     talk.liveliness("executive", False)
     search = talk.receive("search for the person", "c2", now=0.3)
     assert isinstance(search, Reply) and search.message.message.startswith("executive is not alive")
+    # The others gone are named too: several at once is what a cut link to the robot looks like.
+    assert "(also not alive: planning, grounding)" in search.message.message
+    assert sorted(search.message.missing_services) == ["executive", "grounding", "planning"]
     # Perception is needed by the services, not by the gateway's answer: its absence refuses nothing.
     for name in SERVICES:
         talk.liveliness(name, name != "perception")

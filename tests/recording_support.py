@@ -14,7 +14,7 @@ from common.keys import Keys
 from common.scene import default_scene
 from common.tbs import parse
 from common.world import pose_to_message, world_from_scene, world_to_message
-from services.recorder.writer import Sample
+from services.recorder.writer import RecordingWriter, Sample
 
 COMMAND_TEXT = "navigate covertly left of the building to the car"
 COMMAND_ID = "c1"
@@ -84,6 +84,16 @@ def system_samples(robot: str = "robot1", delay_ns: int = 2_000_000) -> list[Sam
         Sample(m.key, m.payload, m.stamp_ns + delay_ns, sequence=i + 1)
         for i, m in enumerate(system_messages(robot))
     ]
+
+
+def recording_of(samples: list[Sample]) -> bytes:
+    """A whole recording of ``samples``, written in memory with the recorder's own writer."""
+    buffer = io.BytesIO()
+    writer = RecordingWriter(buffer)
+    for sample in samples:
+        writer.write(sample)
+    writer.finish()
+    return buffer.getvalue()
 
 
 def complete_chunk_messages(data: bytes, cut: int, first_ns: int, step_ns: int) -> int:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from recording_support import system_samples
+from recording_support import recording_of, system_samples
 
 import schemas
 from common.keys import Keys
@@ -25,14 +25,9 @@ KEYS = Keys("robot1")
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     """The system recording exported as ROS 2 messages, and that file's decoded messages by topic."""
-    buffer = io.BytesIO()
-    writer = RecordingWriter(buffer)
     samples = system_samples()
-    for sample in samples:
-        writer.write(sample)
-    writer.finish()
     out = tmp_path_factory.mktemp("export") / "ros2.mcap"
-    report = export_ros2(io.BytesIO(buffer.getvalue()), out, frame="odom_map")
+    report = export_ros2(io.BytesIO(recording_of(samples)), out, frame="odom_map")
     decoded: dict[str, list] = {}
     with open(out, "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])

@@ -7,11 +7,11 @@ import io
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from recording_support import system_samples
+from recording_support import recording_of, system_samples
 
 from services.recorder.reading import RecordedSample, read_samples
 from services.recorder.replay import replay, schedule
-from services.recorder.writer import RecordingWriter, SampleKind
+from services.recorder.writer import SampleKind
 
 pytestmark = pytest.mark.unit
 
@@ -135,15 +135,11 @@ def test_schedule_is_the_log_time_offset_over_the_rate(log_times, rate):
 
 
 def test_a_recording_replays_from_its_file_with_its_recorded_gaps():
-    buffer = io.BytesIO()
-    writer = RecordingWriter(buffer)
     samples = system_samples()
-    for sample in samples:
-        writer.write(sample)
-    writer.finish()
+    recording = recording_of(samples)
     clock = FakeClock()
     start = clock.now
-    sent, stats = run(lambda: read_samples(io.BytesIO(buffer.getvalue())), clock, rate=10.0)
+    sent, stats = run(lambda: read_samples(io.BytesIO(recording)), clock, rate=10.0)
     gaps = [(s.receive_ns - samples[0].receive_ns) // 10 for s in samples]
     assert [t - start for t, _ in sent] == gaps
     assert [s.payload for _, s in sent] == [s.payload for s in samples]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from collections.abc import Callable, Iterator
@@ -70,6 +71,12 @@ def _flag(signum: int, frame: FrameType | None) -> None:
 
 def _raise(signum: int, frame: FrameType | None) -> None:
     request(signal_name(signum))
+    if frame is not None and frame.f_code.co_filename.startswith("<frozen importlib"):
+        # Raised inside the import machinery's own bookkeeping (a module lock's callback), the exception is
+        # "ignored" and the lock it held stays taken: a later fork then waits for it for ever. Ask again in
+        # a moment, when the main thread is back in code of its own.
+        threading.Timer(0.005, os.kill, (os.getpid(), signum)).start()
+        return
     raise Stopped
 
 
